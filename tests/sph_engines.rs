@@ -38,18 +38,22 @@ fn run(
     steps: usize,
     device: &burn::tensor::Device,
 ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-    run_at(0.05, engine, precision, steps, device)
+    run_at(0.05, &[], engine, precision, steps, device)
 }
 
-/// [`run`] at spacing `dx`.
+/// [`run`] at spacing `dx`, with scene `overrides`.
 fn run_at(
     dx: f64,
+    overrides: &[&str],
     engine: EngineKind,
     precision: Precision,
     steps: usize,
     device: &burn::tensor::Device,
 ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-    let mut scene = common::scene("rpf2d", &[&format!("dx={dx}"), "dt=0.0002"]);
+    let dx = format!("dx={dx}");
+    let mut o = vec![dx.as_str(), "dt=0.0002"];
+    o.extend_from_slice(overrides);
+    let mut scene = common::scene("rpf2d", &o);
     scene.engine = engine;
     scene.precision = precision;
     let p = disordered(&scene);
@@ -82,6 +86,31 @@ fn fused_and_tensor_engines_agree_to_round_off_in_f64() {
 }
 
 #[test]
+fn engines_agree_with_the_transport_velocity() {
+    let dev = common::cpu();
+    let tv = ["transport_velocity.time_scale=0.5"];
+    let (rho_f, x_f, v_f) = run_at(0.05, &tv, EngineKind::Fused, Precision::F64, 20, &dev);
+    let (rho_t, x_t, v_t) = run_at(0.05, &tv, EngineKind::Tensor, Precision::F64, 20, &dev);
+    let (_, x_plain, _) = run(EngineKind::Fused, Precision::F64, 20, &dev);
+    let (e_rho, e_x, e_v) = (
+        common::rel_max_diff(&rho_t, &rho_f),
+        common::rel_max_diff(&x_t, &x_f),
+        common::rel_max_diff(&v_t, &v_f),
+    );
+    let moved = common::rel_max_diff(&x_f, &x_plain);
+    eprintln!(
+        "with transport velocity, fused vs tensor: density {e_rho:.2e}, positions {e_x:.2e}, \
+         velocities {e_v:.2e}; shift moved positions by {moved:.2e} (relative)"
+    );
+    assert!(
+        e_rho < 1e-13 && e_x < 1e-12 && e_v < 1e-10,
+        "{e_rho} {e_x} {e_v}"
+    );
+    // and the shift really acts on a disordered state
+    assert!(moved > 1e-6, "{moved}");
+}
+
+#[test]
 fn f32_engines_track_f64_to_single_precision() {
     let dev = common::cpu();
     let (_, x64, v64) = run(EngineKind::Fused, Precision::F64, 10, &dev);
@@ -99,9 +128,16 @@ fn f32_engines_track_f64_to_single_precision() {
 #[test]
 fn forces_conserve_momentum_without_a_body_force() {
     // Pairwise antisymmetric forces: sum_i m_i a_i = 0 to round-off in a periodic box.
+    // Holds with and without the transport velocity: its shift and stress are
+    // antisymmetric in each pair too.
     let dev = common::cpu();
-    for engine in [EngineKind::Fused, EngineKind::Tensor] {
-        let mut scene = common::scene("tgv2d", &["dx=0.05", "dt=0.0005"]);
+    for (engine, tv) in [
+        (EngineKind::Fused, "transport_velocity=null"),
+        (EngineKind::Tensor, "transport_velocity=null"),
+        (EngineKind::Fused, "transport_velocity={}"),
+        (EngineKind::Tensor, "transport_velocity={}"),
+    ] {
+        let mut scene = common::scene("tgv2d", &["dx=0.05", "dt=0.0005", tv]);
         scene.engine = engine;
         let p = disordered(&scene);
         let m = p.mass.clone();
@@ -119,7 +155,7 @@ fn forces_conserve_momentum_without_a_body_force() {
         assert!(
             f[0].abs() < 1e-12 * scale * m.len() as f64
                 && f[1].abs() < 1e-12 * scale * m.len() as f64,
-            "{engine:?}: net force {f:?}, scale {scale}"
+            "{engine:?} {tv}: net force {f:?}, scale {scale}"
         );
         for _ in 0..50 {
             sim.advance().unwrap();
@@ -128,10 +164,44 @@ fn forces_conserve_momentum_without_a_body_force() {
         for k in 0..2 {
             assert!(
                 (p1[k] - p0[k]).abs() < 1e-12,
-                "{engine:?}: momentum {p0:?} -> {p1:?}"
+                "{engine:?} {tv}: momentum {p0:?} -> {p1:?}"
             );
         }
     }
+}
+
+#[test]
+fn transport_velocity_is_zero_on_a_lattice_and_evens_out_a_jittered_one() {
+    // The shift is a gradient of the particle density: zero on a perfect lattice, and at
+    // rest it moves jittered particles towards an even distribution, so the spread of the
+    // summation density falls.
+    let dev = common::cpu();
+    let spread = |rho: &[f64]| {
+        let mean = rho.iter().sum::<f64>() / rho.len() as f64;
+        (rho.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / rho.len() as f64).sqrt() / mean
+    };
+    let lattice = common::scene(
+        "tgv2d",
+        &["dx=0.05", "position_noise=0", "initial_velocity=null"],
+    );
+    let mut sim = Simulation::new(&lattice, &dev).unwrap();
+    let shift = sim.evaluate().unwrap().shift;
+    let largest = shift.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    assert!(largest < 1e-12, "{largest}");
+    let jittered = common::scene(
+        "tgv2d",
+        &["dx=0.05", "initial_velocity=null", "fluid.viscosity=0.1"],
+    );
+    let mut sim = Simulation::new(&jittered, &dev).unwrap();
+    let before = spread(&sim.evaluate().unwrap().density);
+    for _ in 0..500 {
+        sim.advance().unwrap();
+    }
+    let after = spread(&sim.evaluate().unwrap().density);
+    eprintln!(
+        "density spread of a jittered lattice at rest: {before:.2e} -> {after:.2e} after 500 steps"
+    );
+    assert!(after < 0.2 * before, "{before} -> {after}");
 }
 
 #[cfg(feature = "wgpu")]
@@ -140,18 +210,24 @@ fn wgpu_tensor_engine_matches_the_cpu() {
     // Runs on whatever adapter wgpu finds: a GPU, or Mesa's software Vulkan driver in CI.
     let gpu = burn::tensor::Device::wgpu(burn::tensor::DeviceKind::DefaultDevice);
     eprintln!("wgpu device: {gpu:?}, adapter {:?}", gpu.identity());
-    for dx in [0.05, 0.025] {
+    let cases: [(f64, &[&str]); 3] = [
+        (0.05, &[]),
+        (0.025, &[]),
+        (0.05, &["transport_velocity={}"]),
+    ];
+    for (dx, overrides) in cases {
         for precision in [Precision::F32, Precision::F64] {
-            let (rho_c, x_c, v_c) = run_at(dx, EngineKind::Tensor, precision, 3, &common::cpu());
-            let (rho_g, x_g, v_g) = run_at(dx, EngineKind::Tensor, precision, 3, &gpu);
+            let cpu = common::cpu();
+            let (rho_c, x_c, v_c) = run_at(dx, overrides, EngineKind::Tensor, precision, 3, &cpu);
+            let (rho_g, x_g, v_g) = run_at(dx, overrides, EngineKind::Tensor, precision, 3, &gpu);
             let (er, ex, ev) = (
                 common::rel_max_diff(&rho_g, &rho_c),
                 common::rel_max_diff(&x_g, &x_c),
                 common::rel_max_diff(&v_g, &v_c),
             );
             eprintln!(
-                "wgpu vs flex, tensor {precision:?}, dx = {dx}, 3 steps: density {er:.2e}, \
-                 positions {ex:.2e}, velocities {ev:.2e}"
+                "wgpu vs flex, tensor {precision:?}, dx = {dx} {overrides:?}, 3 steps: \
+                 density {er:.2e}, positions {ex:.2e}, velocities {ev:.2e}"
             );
             assert!(
                 er < 1e-5 && ex < 1e-5 && ev < 1e-3,
@@ -174,6 +250,8 @@ fn pressure_force_is_minus_grad_p_over_rho() {
                 "initial_velocity=null",
                 "fluid.viscosity=0",
                 "fluid.background_pressure=0",
+                "position_noise=0",
+                "transport_velocity=null",
             ],
         );
         scene.engine = engine;

@@ -12,7 +12,13 @@ fn tiny_time_step_freezes_f32_positions_and_says_so() {
     for engine in [EngineKind::Fused, EngineKind::Tensor] {
         let mut scene = common::scene(
             "tgv2d",
-            &["dx=0.05", "dt=1e-7", "initial_velocity.amplitude=0.1"],
+            &[
+                "dx=0.05",
+                "dt=1e-7",
+                "initial_velocity.amplitude=0.1",
+                "position_noise=0",
+                "transport_velocity=null",
+            ],
         );
         scene.engine = engine;
         scene.precision = Precision::F32;

@@ -21,15 +21,33 @@ fn rpf_profile_matches_the_series_and_converges_with_dx() {
 
 #[test]
 fn taylor_green_energy_decays_at_the_analytic_rate_and_converges() {
-    // Before the Lagrangian particle disorder of standard SPH sets in (t ~ 0.07, see the
-    // README), the energy follows exp(-16 pi^2 nu t) and the error falls with dx.
+    // With the transport velocity and a jittered start (tgv2d.yaml) the energy follows
+    // exp(-16 pi^2 nu t) and its error falls with dx well past the time (t ~ 0.07) at
+    // which particles moving with the fluid velocity line up in rows.
     let scene = common::scene("tgv2d", &[]);
-    let res = validate_tgv(&scene, &[0.05, 0.025], &[0.05], &common::cpu(), |_| {}).unwrap();
-    let (coarse, fine) = (res[0].rel_error[0].1, res[1].rel_error[0].1);
-    eprintln!("TGV t = 0.05: rel energy error {coarse:.2e} at dx = 0.05, {fine:.2e} at dx = 0.025");
-    assert!(
-        fine < coarse,
-        "error must fall with resolution: {coarse} -> {fine}"
-    );
-    assert!(fine < 1e-3, "{fine}");
+    let times = [0.5, 1.0];
+    let res = validate_tgv(&scene, &[0.04, 0.02], &times, &common::cpu(), |_| {}).unwrap();
+    for (k, t) in times.iter().enumerate() {
+        let (coarse, fine) = (res[0].rel_error[k].1, res[1].rel_error[k].1);
+        eprintln!(
+            "TGV t = {t}: rel energy error {coarse:.2e} at dx = 0.04, {fine:.2e} at dx = 0.02"
+        );
+        assert!(
+            fine < 0.5 * coarse,
+            "t = {t}: error must fall with resolution: {coarse} -> {fine}"
+        );
+        assert!(fine < 0.02, "t = {t}: {fine}");
+    }
+}
+
+#[test]
+fn without_the_transport_velocity_the_taylor_green_vortex_breaks_down() {
+    // The reason tgv2d.yaml has a transport velocity: without it, on the same jittered
+    // start, more than a tenth of the energy is gone by t = 0.5 at dx = 0.04 (the
+    // README's breakdown); with it the error is a few percent.
+    let scene = common::scene("tgv2d", &["transport_velocity=null"]);
+    let res = validate_tgv(&scene, &[0.04], &[0.5], &common::cpu(), |_| {}).unwrap();
+    let err = res[0].rel_error[0].1;
+    eprintln!("TGV without transport velocity, t = 0.5, dx = 0.04: {err:.2e}");
+    assert!(err > 0.1, "{err}");
 }

@@ -51,6 +51,18 @@ pub struct Physics {
     pub box_size: Vec<f64>,
     /// Periodic axes.
     pub periodic: Vec<bool>,
+    /// The transport-velocity shift, if the scene asks for it.
+    pub transport: Option<Transport>,
+}
+
+/// The transport-velocity shift in solver units: particles move with `v + tau b`,
+/// `b = -(p_b/m_i) sum_j (V_i^2 + V_j^2) dW/dr e_ij` (see `scene::TransportVelocity`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transport {
+    /// Background pressure `p_b`.
+    pub pressure: f64,
+    /// Time scale `tau` (time units).
+    pub tau: f64,
 }
 
 impl Physics {
@@ -71,6 +83,12 @@ impl Physics {
             body_force: scene.body_force.clone(),
             box_size: scene.box_size.clone(),
             periodic: scene.periodic.clone(),
+            transport: scene.transport_velocity.as_ref().map(|tv| Transport {
+                pressure: tv
+                    .background_pressure
+                    .unwrap_or(f.density * f.sound_speed * f.sound_speed),
+                tau: tv.time_scale * scene.h() / f.sound_speed,
+            }),
         }
     }
 
@@ -166,6 +184,7 @@ mod tests {
             },
             body_force: Some(BodyForce::ReversePoiseuille { magnitude: 1.0 }),
             initial_velocity: None,
+            transport_velocity: None,
             t_end: 1.0,
             dt: None,
             output: Output {

@@ -38,6 +38,10 @@ pub struct Scene {
     /// Initial velocity field; absent means the fluid starts at rest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_velocity: Option<InitialVelocity>,
+    /// Transport-velocity correction (Adami et al. 2013); absent means particles move
+    /// with the fluid velocity, as in the seed's scheme.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transport_velocity: Option<TransportVelocity>,
     /// Simulated duration (time units).
     pub t_end: f64,
     /// Fixed time step (time units), checked against eq. (17) at every step; absent means
@@ -73,6 +77,29 @@ fn default_h_factor() -> f64 {
 
 fn default_skin() -> f64 {
     0.3
+}
+
+/// The transport-velocity formulation of Adami, Hu & Adams (2013, JCP 241:292): particles
+/// move with `v~ = v + tau b`, `b = -(p_b/m_i) sum_j (V_i^2 + V_j^2) dW/dr e_ij`, which
+/// pushes them from crowded towards sparse places and keeps the distribution isotropic
+/// where the flow stretches it; the momentum equation gains the divergence of
+/// `A = rho v (v~ - v)` so that momentum stays exact. Needed where Lagrangian stretching
+/// would otherwise align the particles in rows (the Taylor-Green vortex).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransportVelocity {
+    /// Background pressure `p_b` of the shift (pressure units; default `rho0 c0^2`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub background_pressure: Option<f64>,
+    /// `tau` in units of `h/c0` (default `0.5`). Adami's `tau = dt/2` at the acoustic
+    /// limit `dt = 0.25 h/c0` is `0.125`; tied to `h` rather than `dt`, the correction does
+    /// not change when a scene changes its time step.
+    #[serde(default = "default_transport_time_scale")]
+    pub time_scale: f64,
+}
+
+fn default_transport_time_scale() -> f64 {
+    0.5
 }
 
 /// Fluid properties of the weakly compressible model.
@@ -271,6 +298,12 @@ impl Scene {
         positive("fluid.density", self.fluid.density)?;
         positive("fluid.sound_speed", self.fluid.sound_speed)?;
         positive("fluid.gamma", self.fluid.gamma)?;
+        if let Some(tv) = &self.transport_velocity {
+            if let Some(pb) = tv.background_pressure {
+                positive("transport_velocity.background_pressure", pb)?;
+            }
+            positive("transport_velocity.time_scale", tv.time_scale)?;
+        }
         if !(self.fluid.viscosity.is_finite() && self.fluid.viscosity >= 0.0) {
             return Err(bad(
                 "fluid.viscosity",
@@ -527,6 +560,14 @@ output: { every: 100 }
             ("box=[1.0]", "box"),
             ("dt=5", "dt"),
             ("dx=1e-6", "dx"),
+            (
+                "transport_velocity.time_scale=0",
+                "transport_velocity.time_scale",
+            ),
+            (
+                "transport_velocity.background_pressure=-5",
+                "transport_velocity.background_pressure",
+            ),
         ] {
             let e = parse(RPF, &[ov]).unwrap_err();
             let msg = e.to_string();
@@ -535,6 +576,21 @@ output: { every: 100 }
                 "{ov}: {msg}"
             );
         }
+    }
+
+    #[test]
+    fn transport_velocity_defaults_to_adamis_background_pressure() {
+        let s = parse(RPF, &["transport_velocity={}"]).unwrap();
+        let tv = crate::Physics::from_scene(&s).transport.unwrap();
+        let f = &s.fluid;
+        assert_eq!(tv.pressure, f.density * f.sound_speed * f.sound_speed);
+        assert!((tv.tau - 0.5 * s.h() / f.sound_speed).abs() < 1e-15);
+        assert!(parse(RPF, &["transport_velocity.tau=1"]).is_err());
+        assert!(
+            crate::Physics::from_scene(&parse(RPF, &[]).unwrap())
+                .transport
+                .is_none()
+        );
     }
 
     #[test]

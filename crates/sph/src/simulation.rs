@@ -117,6 +117,7 @@ impl Simulation {
         let last = StepStats {
             max_speed: norm(&particles.velocities),
             max_accel: norm(&eval.acceleration),
+            max_shift: norm(&eval.shift),
             lost_displacement: 0.0,
             intended_displacement: 0.0,
         };
@@ -197,7 +198,8 @@ impl Simulation {
     /// Advances one step and checks the result.
     pub fn advance(&mut self) -> Result<StepStats, SphError> {
         let dt = self.next_dt()?;
-        let margin = dt * (self.last.max_speed + 0.5 * dt * self.last.max_accel);
+        let margin =
+            dt * (self.last.max_speed + self.last.max_shift + 0.5 * dt * self.last.max_accel);
         self.neighbors.update(&self.positions, margin)?;
         let stats = self
             .engine

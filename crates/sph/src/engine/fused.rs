@@ -36,6 +36,8 @@ pub struct FusedEngine<T: Real> {
     rho: Vec<T>,
     pressure: Vec<T>,
     acc: Vec<T>,
+    /// `tau b`, the transport-velocity shift (zero when the scene has none).
+    shift: Vec<T>,
     scratch_pos: Vec<T>,
     scratch_vel: Vec<T>,
     /// Box length on periodic axes, 0 on open axes.
@@ -65,6 +67,7 @@ impl<T: Real> FusedEngine<T> {
             rho: vec![T::zero(); n],
             pressure: vec![T::zero(); n],
             acc: vec![T::zero(); n * dim],
+            shift: vec![T::zero(); n * dim],
             scratch_pos: vec![T::zero(); n * dim],
             scratch_vel: vec![T::zero(); n * dim],
             period,
@@ -86,9 +89,15 @@ impl<T: Real> FusedEngine<T> {
             mass: &self.mass,
             nl,
         };
+        let out = Out {
+            rho: &mut self.rho,
+            pressure: &mut self.pressure,
+            shift: &mut self.shift,
+            acc: &mut self.acc,
+        };
         match self.physics.dim {
-            2 => ctx.run::<2>(&mut self.rho, &mut self.pressure, &mut self.acc),
-            _ => ctx.run::<3>(&mut self.rho, &mut self.pressure, &mut self.acc),
+            2 => ctx.run::<2>(out),
+            _ => ctx.run::<3>(out),
         }
     }
 
@@ -106,6 +115,14 @@ impl<T: Real> FusedEngine<T> {
             }
         }
     }
+}
+
+/// What one evaluation writes.
+struct Out<'a, T> {
+    rho: &'a mut [T],
+    pressure: &'a mut [T],
+    shift: &'a mut [T],
+    acc: &'a mut [T],
 }
 
 struct Ctx<'a, T: Real> {
@@ -141,7 +158,13 @@ impl<T: Real> Ctx<'_, T> {
         (d, r2)
     }
 
-    fn run<const D: usize>(&self, rho: &mut [T], pressure: &mut [T], acc: &mut [T]) {
+    fn run<const D: usize>(&self, out: Out<'_, T>) {
+        let Out {
+            rho,
+            pressure,
+            shift,
+            acc,
+        } = out;
         let k = self.physics.kernel;
         let support2: T = c(k.support() * k.support());
         let w0 = c::<T>(k.w(0.0));
@@ -162,10 +185,42 @@ impl<T: Real> Ctx<'_, T> {
             .par_iter_mut()
             .zip(rho.par_iter())
             .for_each(|(p, &r)| *p = c(eos.pressure(r.to_f64().unwrap_or(f64::NAN))));
-        // momentum, eq. (12): a_i = 1/m_i sum_j (V_i^2 + V_j^2) dW/dr / r [-p~_ij x_ij + eta v_ij] + g_i
-        let eta: T = c(self.physics.viscosity);
         let rho: &[T] = rho;
         let pressure: &[T] = pressure;
+        // transport-velocity shift tau b_i = -(tau p_b/m_i) sum_j (V_i^2 + V_j^2) dW/dr x_ij / r
+        let transport = self.physics.transport;
+        if let Some(tv) = transport {
+            let scale: T = c(-tv.tau * tv.pressure);
+            shift
+                .par_chunks_exact_mut(D)
+                .enumerate()
+                .for_each(|(i, s)| {
+                    let vol_i = self.mass[i] / rho[i];
+                    let mut f = [T::zero(); D];
+                    for &j in self.nl.senders_of(i) {
+                        let j = j as usize;
+                        let (d, r2) = self.offset::<D>(i, j);
+                        if r2 >= support2 || r2 == T::zero() {
+                            continue;
+                        }
+                        let r = r2.sqrt();
+                        let vol_j = self.mass[j] / rho[j];
+                        let coef = (vol_i * vol_i + vol_j * vol_j) * k.dw_dr(r) / r;
+                        for k in 0..D {
+                            f[k] = f[k] + coef * d[k];
+                        }
+                    }
+                    let scale = scale / self.mass[i];
+                    for k in 0..D {
+                        s[k] = scale * f[k];
+                    }
+                });
+        }
+        let shift: &[T] = shift;
+        // momentum, eq. (12): a_i = 1/m_i sum_j (V_i^2 + V_j^2) dW/dr / r [-p~_ij x_ij + eta v_ij] + g_i,
+        // with the transport term + (A_i + A_j)/2 . x_ij, A = rho v (x) tau b, when it is on
+        let eta: T = c(self.physics.viscosity);
+        let half: T = c(0.5);
         acc.par_chunks_exact_mut(D).enumerate().for_each(|(i, a)| {
             let vol_i = self.mass[i] / rho[i];
             let (rho_i, p_i) = (rho[i], pressure[i]);
@@ -183,6 +238,18 @@ impl<T: Real> Ctx<'_, T> {
                 let (rho_j, p_j) = (rho[j], pressure[j]);
                 let p_avg = (rho_j * p_i + rho_i * p_j) / (rho_i + rho_j);
                 let coef = (vol_i * vol_i + vol_j * vol_j) * dw / r;
+                if transport.is_some() {
+                    let (mut sd_i, mut sd_j) = (T::zero(), T::zero());
+                    for k in 0..D {
+                        sd_i = sd_i + shift[i * D + k] * d[k];
+                        sd_j = sd_j + shift[j * D + k] * d[k];
+                    }
+                    let (a_i, a_j) = (half * rho_i * sd_i, half * rho_j * sd_j);
+                    for (k, fk) in f.iter_mut().enumerate() {
+                        let a = a_i * self.vel[i * D + k] + a_j * self.vel[j * D + k];
+                        *fk = *fk + coef * a;
+                    }
+                }
                 for k in 0..D {
                     let v_ij = self.vel[i * D + k] - self.vel[j * D + k];
                     f[k] = f[k] + coef * (eta * v_ij - p_avg * d[k]);
@@ -222,17 +289,19 @@ impl<T: Real> Engine for FusedEngine<T> {
         // predictor, eq. (14)
         self.accelerations(false, nl);
         let a0_max = max_norm(&self.acc, dim);
+        let s0_max = max_norm(&self.shift, dim);
         for i in 0..self.pos.len() {
-            self.scratch_pos[i] = self.pos[i] + half * self.vel[i];
+            self.scratch_pos[i] = self.pos[i] + half * (self.vel[i] + self.shift[i]);
             self.scratch_vel[i] = self.vel[i] + half * self.acc[i];
         }
         // corrector, eqs. (15)-(16)
         self.accelerations(true, nl);
         let a1_max = max_norm(&self.acc, dim);
+        let s1_max = max_norm(&self.shift, dim);
         let mut lost = 0.0f64;
         let mut intended = 0.0f64;
         for i in 0..self.pos.len() {
-            let increment = dt_t * (self.vel[i] + half * self.acc[i]);
+            let increment = dt_t * (self.vel[i] + half * self.acc[i] + self.shift[i]);
             let new = self.pos[i] + increment;
             let moved = new - self.pos[i];
             lost += (moved - increment).abs().to_f64().unwrap_or(f64::NAN);
@@ -246,6 +315,7 @@ impl<T: Real> Engine for FusedEngine<T> {
         Ok(StepStats {
             max_speed: max_norm(&self.vel, dim),
             max_accel: a0_max.max(a1_max),
+            max_shift: s0_max.max(s1_max),
             lost_displacement: lost,
             intended_displacement: intended,
         })
@@ -273,6 +343,7 @@ impl<T: Real> Engine for FusedEngine<T> {
         Ok(Evaluation {
             density: f(&self.rho),
             acceleration: f(&self.acc),
+            shift: f(&self.shift),
         })
     }
 

@@ -4,7 +4,9 @@
 //! `v* = v + dt/2 a(x, v)`, `x* = x + dt/2 v`; `a* = a(x*, v*)`; then
 //! `v' = v + dt a*` and `x' = x + dt (v + dt/2 a*)` (eq. 16 written out, which is the same
 //! arithmetic as `2 x(t + dt/2) - x(t)` without the cancellation). Forces are seed eq. (12)
-//! with summation density eq. (10) and the Tait EOS eq. (13).
+//! with summation density eq. (10) and the Tait EOS eq. (13). With a transport velocity
+//! (Adami et al. 2013) the positions move with `v + tau b` instead of `v`, in the
+//! predictor and in the corrector, and eq. (12) gains the divergence of `A = rho v tau b`.
 
 pub mod fused;
 pub mod tensor;
@@ -23,6 +25,8 @@ pub struct StepStats {
     pub max_speed: f64,
     /// Largest acceleration magnitude seen during the step.
     pub max_accel: f64,
+    /// Largest transport-velocity shift `|tau b|` seen during the step (0 without one).
+    pub max_shift: f64,
     /// `sum |(x' - x) - dt v*|` over every coordinate: the part of the intended
     /// displacement that floating-point rounding dropped from the position update.
     pub lost_displacement: f64,
@@ -37,6 +41,8 @@ pub struct Evaluation {
     pub density: Vec<f64>,
     /// `[n * dim]` acceleration.
     pub acceleration: Vec<f64>,
+    /// `[n * dim]` transport-velocity shift `tau b` (zeros without one).
+    pub shift: Vec<f64>,
 }
 
 /// A force evaluator and integrator holding the particle state in its own form.

@@ -2,7 +2,7 @@
 //! over the edge list (gather, per-edge arithmetic, scatter-add), so it runs on every
 //! device and could be differentiated.
 
-use burn::tensor::{DType, Device, IndexingUpdateOp, Int, Tensor, TensorData};
+use burn::tensor::{DType, Device, Int, Tensor, TensorData};
 use mrflow_graphs::NeighborList;
 
 use super::{Engine, Evaluation, StepStats};
@@ -11,35 +11,7 @@ use crate::particles::Particles;
 use crate::physics::Physics;
 use crate::scene::{BodyForce, Precision};
 
-/// Most indices one `select_assign` call gets. Burn 0.22.1's wgpu `select_assign` returns
-/// wrong sums from 65,536 indices on (seen on Mesa lavapipe: exact at 65,535, wrong at
-/// 65,536; `select` is fine at 300k), so larger scatter-adds are split into chunks.
-pub const SCATTER_CHUNK: usize = 65_535;
-
-/// `target[index[e], :] += values[e, :]` for every row `e`, in chunks of at most
-/// [`SCATTER_CHUNK`] rows.
-///
-/// # Shapes
-/// - `target`: `[n, c]`; `index`: `[n_edge]`; `values`: `[n_edge, c]`; returns `[n, c]`.
-pub fn scatter_add_rows(target: Tensor<2>, index: Tensor<1, Int>, values: Tensor<2>) -> Tensor<2> {
-    let [e, _] = values.dims();
-    if e <= SCATTER_CHUNK {
-        return target.select_assign(0, index, values, IndexingUpdateOp::Add);
-    }
-    let mut out = target;
-    let mut start = 0;
-    while start < e {
-        let end = (start + SCATTER_CHUNK).min(e);
-        out = out.select_assign(
-            0,
-            index.clone().narrow(0, start, end - start),
-            values.clone().narrow(0, start, end - start),
-            IndexingUpdateOp::Add,
-        );
-        start = end;
-    }
-    out
-}
+pub use mrflow_multires::tensor::{SCATTER_CHUNK, scatter_add_rows};
 
 /// Device-resident state of the tensor engine.
 pub struct TensorEngine {
@@ -157,14 +129,15 @@ impl TensorEngine {
     ///
     /// # Shapes
     /// - `pos`, `vel`: `[n, dim]`; `senders`, `receivers`: `[n_edge]`
-    /// - returns acceleration `[n, dim]` and density `[n, 1]`
+    /// - returns acceleration `[n, dim]`, density `[n, 1]` and the transport-velocity
+    ///   shift `tau b` `[n, dim]` (`None` without one)
     fn accelerations(
         &self,
         pos: Tensor<2>,
         vel: Tensor<2>,
         senders: &Tensor<1, Int>,
         receivers: &Tensor<1, Int>,
-    ) -> (Tensor<2>, Tensor<2>) {
+    ) -> (Tensor<2>, Tensor<2>, Option<Tensor<2>>) {
         let [n, dim] = pos.dims();
         let k = self.physics.kernel;
         let eos = self.physics.eos;
@@ -197,17 +170,31 @@ impl TensorEngine {
         let col = |t: &Tensor<2>, c: usize| t.clone().slice([0..e, c..c + 1]); // [E, 1]
         let (vol_i, rho_i, p_i) = (col(&node_i, 0), col(&node_i, 1), col(&node_i, 2));
         let (vol_j, rho_j, p_j) = (col(&node_j, 0), col(&node_j, 1), col(&node_j, 2));
-        let p_avg = (rho_j.clone() * p_i + rho_i.clone() * p_j) / (rho_i + rho_j); // [E, 1]
+        let p_avg = (rho_j.clone() * p_i + rho_i.clone() * p_j) / (rho_i.clone() + rho_j.clone()); // [E, 1]
         // dW/dr(0) = 0, so coincident particles contribute nothing instead of 0/0
         let coef = (vol_i.square() + vol_j.square()) * dw / r.clamp_min(1e-12 * k.h); // [E, 1]
-        let v_ij = vel.clone().select(0, receivers.clone()) - vel.select(0, senders.clone()); // [E, dim]
-        let f = coef * (v_ij.mul_scalar(self.physics.viscosity) - d * p_avg); // [E, dim]
         let zeros = Tensor::<2>::zeros([n, dim], (&self.device, self.dtype));
+        let v_i = vel.clone().select(0, receivers.clone()); // [E, dim]
+        let v_j = vel.select(0, senders.clone()); // [E, dim]
+        let mut stress = d.clone() * p_avg.neg(); // [E, dim]: -p~_ij x_ij
+        // transport velocity: tau b_i = -(tau p_b/m_i) sum_j (V_i^2 + V_j^2) dW/dr x_ij / r,
+        // and the stress gains (A_i + A_j)/2 . x_ij with A = rho v (x) tau b
+        let shift = self.physics.transport.map(|tv| {
+            let sum = scatter_add_rows(zeros.clone(), receivers.clone(), coef.clone() * d.clone());
+            let shift = sum.mul_scalar(-tv.tau * tv.pressure) / self.mass.clone(); // [n, dim]
+            let sd_i = (shift.clone().select(0, receivers.clone()) * d.clone()).sum_dim(1); // [E, 1]
+            let sd_j = (shift.clone().select(0, senders.clone()) * d.clone()).sum_dim(1); // [E, 1]
+            let a = (v_i.clone() * (rho_i * sd_i) + v_j.clone() * (rho_j * sd_j)).mul_scalar(0.5);
+            stress = stress.clone() + a;
+            shift
+        });
+        let v_ij = v_i - v_j; // [E, dim]
+        let f = coef * (v_ij.mul_scalar(self.physics.viscosity) + stress); // [E, dim]
         let mut acc = scatter_add_rows(zeros, receivers.clone(), f) / self.mass.clone(); // [n, dim]
         if let Some(g) = self.body_force(&pos) {
             acc = acc + g;
         }
-        (acc, rho)
+        (acc, rho, shift)
     }
 
     fn wrap(&self, x: Tensor<2>) -> Tensor<2> {
@@ -229,11 +216,25 @@ impl Engine for TensorEngine {
     fn step(&mut self, dt: f64, nl: &NeighborList, generation: u64) -> Result<StepStats, SphError> {
         let (s, r) = self.edges(nl, generation);
         let (x, v) = (self.pos.clone(), self.vel.clone());
-        let (a0, _) = self.accelerations(x.clone(), v.clone(), &s, &r);
-        let xp = x.clone() + v.clone().mul_scalar(0.5 * dt);
+        let (a0, _, s0) = self.accelerations(x.clone(), v.clone(), &s, &r);
+        let transported = |v: Tensor<2>, shift: &Option<Tensor<2>>| match shift {
+            Some(s) => v + s.clone(),
+            None => v,
+        };
+        let xp = x.clone() + transported(v.clone(), &s0).mul_scalar(0.5 * dt);
         let vp = v.clone() + a0.clone().mul_scalar(0.5 * dt);
-        let (a1, _) = self.accelerations(xp, vp, &s, &r);
-        let increment = (v.clone() + a1.clone().mul_scalar(0.5 * dt)).mul_scalar(dt);
+        let (a1, _, s1) = self.accelerations(xp, vp, &s, &r);
+        let increment =
+            transported(v.clone() + a1.clone().mul_scalar(0.5 * dt), &s1).mul_scalar(dt);
+        let shift2 = match (&s0, &s1) {
+            (Some(s0), Some(s1)) => s0
+                .clone()
+                .square()
+                .sum_dim(1)
+                .max()
+                .max_pair(s1.clone().square().sum_dim(1).max()),
+            _ => Tensor::<1>::zeros([1], (&self.device, self.dtype)),
+        };
         let new = x.clone() + increment.clone();
         let lost = ((new.clone() - x) - increment.clone()).abs().sum();
         let intended = increment.abs().sum();
@@ -244,7 +245,7 @@ impl Engine for TensorEngine {
             .sum_dim(1)
             .max()
             .max_pair(a1.square().sum_dim(1).max());
-        let stats = Tensor::cat(vec![speed2, acc2, lost, intended], 0); // [4]
+        let stats = Tensor::cat(vec![speed2, acc2, lost, intended, shift2], 0); // [5]
         self.pos = self.wrap(new);
         self.vel = v_new;
         let s = stats
@@ -257,6 +258,7 @@ impl Engine for TensorEngine {
             max_accel: s[1].sqrt(),
             lost_displacement: s[2],
             intended_displacement: s[3],
+            max_shift: s[4].sqrt(),
         })
     }
 
@@ -270,10 +272,15 @@ impl Engine for TensorEngine {
 
     fn evaluate(&mut self, nl: &NeighborList, generation: u64) -> Result<Evaluation, SphError> {
         let (s, r) = self.edges(nl, generation);
-        let (a, rho) = self.accelerations(self.pos.clone(), self.vel.clone(), &s, &r);
+        let (a, rho, shift) = self.accelerations(self.pos.clone(), self.vel.clone(), &s, &r);
+        let shift = match shift {
+            Some(s) => self.read(s)?,
+            None => vec![0.0; a.dims()[0] * a.dims()[1]],
+        };
         Ok(Evaluation {
             density: self.read(rho)?,
             acceleration: self.read(a)?,
+            shift,
         })
     }
 
