@@ -24,6 +24,9 @@ pub struct Nodes {
     pub live: Tensor<2>,
     /// `[nodes, 1]` 1 for coarse particles, 0 for fine ones and padding.
     pub coarse: Tensor<2>,
+    /// `[nodes, f]` intensive per-particle quantities (density, latent features): merges
+    /// give the mass-weighted mean of the members, splits copy the parent's to each daughter.
+    pub fields: Option<Tensor<2>>,
 }
 
 /// Box geometry the apply step needs for minimum-image centres of mass and wrapping.
@@ -162,6 +165,7 @@ pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity) -> Nodes {
     let m = with_sink(nodes.masses);
     let live = with_sink(nodes.live);
     let coarse = with_sink(nodes.coarse);
+    let fields = nodes.fields.map(with_sink);
     let idx = plan.merge_members.clone();
     let xm = x.clone().select(0, idx.clone()).reshape([m_ops, g, dim]); // [M, G, dim]
     let vm = v.clone().select(0, idx.clone()).reshape([m_ops, g, dim]);
@@ -181,7 +185,12 @@ pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity) -> Nodes {
     let com = lead.reshape([m_ops, dim])
         + (offsets * mm.clone()).sum_dim(1).reshape([m_ops, dim]) / safe.clone();
     let com = wrap(com, geo, &device, dtype);
-    let vel = (vm * mm).sum_dim(1).reshape([m_ops, dim]) / safe;
+    let vel = (vm * mm.clone()).sum_dim(1).reshape([m_ops, dim]) / safe.clone();
+    let field_means = fields.as_ref().map(|f| {
+        let c = f.dims()[1];
+        let fm = f.clone().select(0, idx.clone()).reshape([m_ops, g, c]);
+        (fm * mm.clone()).sum_dim(1).reshape([m_ops, c]) / safe.clone()
+    });
     // every real member's row is cleared, then member 0's row receives the merged particle
     let hit = scatter_add_rows(
         Tensor::<2>::zeros([n + 1, 1], (&device, dtype)),
@@ -203,6 +212,9 @@ pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity) -> Nodes {
         masses: drop_sink(put(m, mass)),
         live: drop_sink(put(live, Tensor::<2>::ones([m_ops, 1], (&device, dtype)))),
         coarse: drop_sink(put(coarse, Tensor::<2>::ones([m_ops, 1], (&device, dtype)))),
+        fields: fields
+            .zip(field_means)
+            .map(|(f, mean)| drop_sink(put(f, mean))),
     }
 }
 
@@ -224,6 +236,7 @@ pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) 
     let m = with_sink(nodes.masses);
     let live = with_sink(nodes.live);
     let coarse = with_sink(nodes.coarse);
+    let fields = nodes.fields.map(with_sink);
     let parent = plan.split_parent.clone();
     // daughter k sits at offset (+-1, +-1, ...) dx_fine/2, bit j of k choosing the sign on axis j
     let corners: Vec<f64> = (0..g)
@@ -245,7 +258,11 @@ pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) 
             .reshape([s_ops * g, c])
     };
     let daughters_v = rep(v.clone().select(0, parent.clone()), dim);
-    let daughters_m = rep(m.clone().select(0, parent).div_scalar(g as f64), 1);
+    let daughters_m = rep(m.clone().select(0, parent.clone()).div_scalar(g as f64), 1);
+    let daughters_f = fields.as_ref().map(|f| {
+        let c = f.dims()[1];
+        rep(f.clone().select(0, parent.clone()), c)
+    });
     let valid = rep(plan.split_valid.clone(), 1); // [S * G, 1]
     let targets = plan.split_targets.clone();
     let hit = scatter_add_rows(
@@ -265,7 +282,8 @@ pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) 
             live,
             Tensor::<2>::ones([s_ops * g, 1], (&device, dtype)),
         )),
-        coarse: drop_sink(coarse * keep),
+        coarse: drop_sink(coarse * keep.clone()),
+        fields: fields.zip(daughters_f).map(|(f, d)| drop_sink(put(f, d))),
     }
 }
 

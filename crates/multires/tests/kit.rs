@@ -47,6 +47,7 @@ impl Host {
             masses: t(self.m.clone(), 1),
             live: t(flag(&self.live), 1),
             coarse: t(flag(&self.coarse), 1),
+            fields: None,
         }
     }
 
@@ -792,4 +793,63 @@ fn gradients_through_merge_and_split_match_finite_differences() {
         "gradient vs central differences at {checked} inputs: worst relative error {worst:.2e}"
     );
     assert!(worst < 1e-5, "{worst}");
+}
+
+#[test]
+fn fields_are_mass_weighted_on_merge_and_inherited_on_split() {
+    let (region, before, params) = band_scene(2, 0.025, 0.1, 4000, 9);
+    let p = plan(
+        &region,
+        0.0,
+        before.view(),
+        &params,
+        &capacity(&before, 400, 400),
+    )
+    .unwrap();
+    let n = before.m.len();
+    let field: Vec<f64> = (0..2 * n).map(|i| (i as f64 * 0.37).sin()).collect();
+    let dev = cpu();
+    let pt = PlanTensors::new(&p, &dev, DType::F64);
+    let mut nodes = before.to_device(&dev);
+    nodes.fields = Some(Tensor::<2>::from_data(
+        TensorData::new(field.clone(), [n, 2]),
+        (&dev, DType::F64),
+    ));
+    let out = apply(nodes, &pt, &Periodicity::of(region.geometry()), 0.025);
+    let f = out
+        .fields
+        .unwrap()
+        .into_data()
+        .convert::<f64>()
+        .try_to_vec::<f64>()
+        .unwrap();
+    let g = p.group;
+    for op in 0..p.report.merges {
+        let members: Vec<usize> = p.merge_members[op * g..(op + 1) * g]
+            .iter()
+            .map(|&i| i as usize)
+            .collect();
+        let m: f64 = members.iter().map(|&i| before.m[i]).sum();
+        for c in 0..2 {
+            let mean = members
+                .iter()
+                .map(|&i| before.m[i] * field[2 * i + c])
+                .sum::<f64>()
+                / m;
+            assert!((f[2 * members[0] + c] - mean).abs() < 1e-14, "merge {op}");
+            for &i in &members[1..] {
+                // freed rows hold zeros unless a daughter took them
+                if !p.split_targets.contains(&(i as u32)) {
+                    assert_eq!(f[2 * i + c], 0.0);
+                }
+            }
+        }
+    }
+    for op in 0..p.report.splits {
+        let parent = p.split_parent[op] as usize;
+        for &t in &p.split_targets[op * g..(op + 1) * g] {
+            let t = t as usize;
+            assert_eq!(&f[2 * t..2 * t + 2], &field[2 * parent..2 * parent + 2]);
+        }
+    }
 }

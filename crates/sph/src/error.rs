@@ -124,4 +124,7 @@ pub enum SphError {
     /// Neighbour search failed.
     #[error(transparent)]
     Graphs(#[from] mrflow_graphs::GraphsError),
+    /// Splitting or merging failed (capacity, shapes).
+    #[error(transparent)]
+    Multires(#[from] mrflow_multires::MultiresError),
 }

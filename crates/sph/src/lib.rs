@@ -36,6 +36,8 @@
 
 /// Analytic solutions: reverse Poiseuille series, Taylor-Green decay.
 pub mod analytic;
+/// Dual-resolution SPH with splitting and merging.
+pub mod dual;
 /// Force evaluation and integration engines (tensor and fused).
 pub mod engine;
 /// Error type.

@@ -184,6 +184,7 @@ mod tests {
             },
             body_force: Some(BodyForce::ReversePoiseuille { magnitude: 1.0 }),
             initial_velocity: None,
+            multi_resolution: None,
             transport_velocity: None,
             t_end: 1.0,
             dt: None,

@@ -38,6 +38,10 @@ pub struct Scene {
     /// Initial velocity field; absent means the fluid starts at rest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_velocity: Option<InitialVelocity>,
+    /// Two resolutions with splitting and merging (see [`MultiResolution`]); absent means
+    /// one resolution, `dx`, everywhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub multi_resolution: Option<MultiResolution>,
     /// Transport-velocity correction (Adami et al. 2013); absent means particles move
     /// with the fluid velocity, as in the seed's scheme.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -77,6 +81,51 @@ fn default_h_factor() -> f64 {
 
 fn default_skin() -> f64 {
     0.3
+}
+
+/// Dual resolution (REFERENCE.md section 3): fine particles of spacing `dx` inside
+/// `fine_region`, coarse ones of spacing `2 dx` elsewhere, smoothing length and mass per
+/// particle, pairwise `h_ij = (h_i + h_j)/2`, density by seed eq. (11). Coarse particles
+/// that enter the fine region split into `2^dim` fine ones; fine particles that enter the
+/// coarse region merge in groups of `2^dim`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MultiResolution {
+    /// Where particles are fine: a list of shapes (`box`, `band`, `sphere`), their union;
+    /// empty means everything is coarse.
+    pub fine_region: Vec<mrflow_multires::Shape>,
+    /// A split/merge pass every this many steps (default `1`).
+    #[serde(default = "default_every")]
+    pub every: u64,
+    /// Hysteresis band in units of `dx` (default `1.0`): coarse particles split once they
+    /// are this deep inside the fine region, fine ones merge once they and their group's
+    /// centre of mass are this deep inside the coarse region. At least `1/sqrt(2)`.
+    #[serde(default = "default_hysteresis")]
+    pub hysteresis: f64,
+    /// Largest distance of a merge group's members from its lead, in units of `dx`
+    /// (default `2.5`).
+    #[serde(default = "default_group_radius")]
+    pub max_group_radius: f64,
+    /// Node capacity (default: as many as an all-fine lattice holds, so it never runs
+    /// out). A pass that needs more fails with the numbers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capacity: Option<usize>,
+    /// Merge slots and split slots per pass (default: capacity / 16, at least 16); work
+    /// beyond them waits for the next pass.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slots: Option<usize>,
+}
+
+fn default_every() -> u64 {
+    1
+}
+
+fn default_hysteresis() -> f64 {
+    1.0
+}
+
+fn default_group_radius() -> f64 {
+    2.5
 }
 
 /// The transport-velocity formulation of Adami, Hu & Adams (2013, JCP 241:292): particles
@@ -298,6 +347,84 @@ impl Scene {
         positive("fluid.density", self.fluid.density)?;
         positive("fluid.sound_speed", self.fluid.sound_speed)?;
         positive("fluid.gamma", self.fluid.gamma)?;
+        if let Some(mr) = &self.multi_resolution {
+            let geometry = mrflow_graphs::PeriodicBox::new(
+                vec![0.0; dim],
+                self.box_size.clone(),
+                self.periodic.clone(),
+            )
+            .map_err(|e| bad("box", format!("{:?}", self.box_size), e.to_string()))?;
+            mrflow_multires::Region::new(
+                mr.fine_region.clone(),
+                geometry,
+                "multi_resolution.fine_region",
+            )
+            .map_err(|e| bad("multi_resolution.fine_region", String::new(), e.to_string()))?;
+            for (k, &l) in self.box_size.iter().enumerate() {
+                let cells = l / (2.0 * self.dx);
+                if (cells - cells.round()).abs() > 1e-9 * cells.max(1.0) {
+                    return Err(bad(
+                        "dx",
+                        self.dx.to_string(),
+                        format!("the coarse spacing 2 dx must divide box[{k}] = {l}"),
+                    ));
+                }
+            }
+            if mr.every == 0 {
+                return Err(bad(
+                    "multi_resolution.every",
+                    "0".into(),
+                    "must be at least 1".into(),
+                ));
+            }
+            if !(mr.hysteresis.is_finite() && mr.hysteresis >= std::f64::consts::FRAC_1_SQRT_2) {
+                return Err(bad(
+                    "multi_resolution.hysteresis",
+                    mr.hysteresis.to_string(),
+                    "must be at least 1/sqrt(2) (in units of dx), or daughters merge at once"
+                        .into(),
+                ));
+            }
+            if !(mr.max_group_radius.is_finite() && mr.max_group_radius >= 1.0) {
+                return Err(bad(
+                    "multi_resolution.max_group_radius",
+                    mr.max_group_radius.to_string(),
+                    "must be at least 1 (in units of dx)".into(),
+                ));
+            }
+            if mr.capacity == Some(0) {
+                return Err(bad(
+                    "multi_resolution.capacity",
+                    "0".into(),
+                    "must be positive".into(),
+                ));
+            }
+            if mr.slots == Some(0) {
+                return Err(bad(
+                    "multi_resolution.slots",
+                    "0".into(),
+                    "must be positive".into(),
+                ));
+            }
+            if self.engine != EngineKind::Fused || self.precision != Precision::F64 {
+                return Err(bad(
+                    "multi_resolution",
+                    format!(
+                        "engine {:?}, precision {}",
+                        self.engine,
+                        self.precision.name()
+                    ),
+                    "dual resolution runs on the fused engine in f64 (for now)".into(),
+                ));
+            }
+            if self.transport_velocity.is_some() {
+                return Err(bad(
+                    "multi_resolution",
+                    "with transport_velocity".into(),
+                    "dual resolution does not support the transport velocity yet".into(),
+                ));
+            }
+        }
         if let Some(tv) = &self.transport_velocity {
             if let Some(pb) = tv.background_pressure {
                 positive("transport_velocity.background_pressure", pb)?;

@@ -139,45 +139,7 @@ impl Simulation {
     /// The time step of the next step: the scene's fixed `dt` after checking it against
     /// eq. (17), or the largest step eq. (17) allows, shortened to land on `t_end`.
     pub fn next_dt(&self) -> Result<f64, SphError> {
-        let bound = self
-            .physics
-            .time_step_bound(self.last.max_speed, self.last.max_accel);
-        let (limit, limiter) = bound.min();
-        match self.scene.dt {
-            Some(dt) => {
-                // 1e-9 relative slack: a dt chosen equal to the bound is accepted
-                if dt > limit * (1.0 + 1e-9) {
-                    return Err(SphError::TimeStep {
-                        step: self.step,
-                        time: self.time,
-                        dt,
-                        bound: limit,
-                        limiter,
-                        hint: format!(
-                            "max |v| = {:.3e}, max |a| = {:.3e}, nu = {:.3e}; lower dt, or \
-                             omit dt to let the solver choose it",
-                            self.last.max_speed,
-                            self.last.max_accel,
-                            self.physics.kinematic_viscosity()
-                        ),
-                    });
-                }
-                Ok(dt)
-            }
-            None => {
-                if !(limit.is_finite() && limit > 0.0) {
-                    return Err(SphError::TimeStep {
-                        step: self.step,
-                        time: self.time,
-                        dt: limit,
-                        bound: limit,
-                        limiter,
-                        hint: "the bound is not a positive number".into(),
-                    });
-                }
-                Ok(limit.min(self.scene.t_end - self.time).max(limit * 1e-6))
-            }
-        }
+        choose_dt(&self.physics, &self.scene, &self.last, self.step, self.time)
     }
 
     /// Number of steps a fixed-`dt` run takes to reach `t_end` (`None` with automatic dt).
@@ -288,4 +250,52 @@ impl Simulation {
 
 fn first_non_finite(v: &[f64], dim: usize) -> Option<usize> {
     v.iter().position(|x| !x.is_finite()).map(|k| k / dim)
+}
+
+/// The time step of the next step: `scene.dt` after checking it against eq. (17), or the
+/// largest step eq. (17) allows, shortened to land on `t_end`.
+pub(crate) fn choose_dt(
+    physics: &Physics,
+    scene: &Scene,
+    last: &StepStats,
+    step: u64,
+    time: f64,
+) -> Result<f64, SphError> {
+    let bound = physics.time_step_bound(last.max_speed, last.max_accel);
+    let (limit, limiter) = bound.min();
+    match scene.dt {
+        Some(dt) => {
+            // 1e-9 relative slack: a dt chosen equal to the bound is accepted
+            if dt > limit * (1.0 + 1e-9) {
+                return Err(SphError::TimeStep {
+                    step,
+                    time,
+                    dt,
+                    bound: limit,
+                    limiter,
+                    hint: format!(
+                        "max |v| = {:.3e}, max |a| = {:.3e}, nu = {:.3e}; lower dt, or \
+                         omit dt to let the solver choose it",
+                        last.max_speed,
+                        last.max_accel,
+                        physics.kinematic_viscosity()
+                    ),
+                });
+            }
+            Ok(dt)
+        }
+        None => {
+            if !(limit.is_finite() && limit > 0.0) {
+                return Err(SphError::TimeStep {
+                    step,
+                    time,
+                    dt: limit,
+                    bound: limit,
+                    limiter,
+                    hint: "the bound is not a positive number".into(),
+                });
+            }
+            Ok(limit.min(scene.t_end - time).max(limit * 1e-6))
+        }
+    }
 }

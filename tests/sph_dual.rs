@@ -1,0 +1,282 @@
+//! The dual-resolution solver: conservation across every split and merge pass, particle
+//! accounting, capacity, and the extremes (all fine, all coarse, an empty fine region,
+//! an interface on particle rows, a moving region).
+
+mod common;
+
+use mrflow_app::validate::rpf_profile;
+use mrflow_multires::MultiresError;
+use mrflow_sph::dual::DualSimulation;
+use mrflow_sph::{Scene, Simulation, SphError};
+
+/// Fine-particle equivalents: a coarse particle counts `2^dim`.
+fn fine_equivalents(sim: &DualSimulation) -> usize {
+    let s = sim.state();
+    s.coarse.iter().map(|&c| if c { 4 } else { 1 }).sum()
+}
+
+fn total_mass(sim: &DualSimulation) -> f64 {
+    sim.state().particles.mass.iter().sum()
+}
+
+/// Runs to `t`, checking after every step that the particle count is the last pass's,
+/// that no slot appears twice, that mass and fine-equivalent count never change, and
+/// that no coarse particle sits deeper than the hysteresis inside the fine region
+/// after a pass unless the pass deferred work.
+fn run_checked(sim: &mut DualSimulation, t: f64) {
+    let m0 = total_mass(sim);
+    let n0 = fine_equivalents(sim);
+    let hysteresis = sim.scene().multi_resolution.as_ref().unwrap().hysteresis * sim.scene().dx;
+    while sim.time < t - 1e-12 {
+        sim.advance().unwrap_or_else(|e| panic!("{e}"));
+        let s = sim.state();
+        if let Some(r) = sim.last_pass {
+            assert_eq!(s.coarse.len(), r.live_after, "step {}", sim.step);
+            if r.split_overflow == 0 {
+                for (i, &c) in s.coarse.iter().enumerate() {
+                    let x = &s.particles.positions[2 * i..2 * i + 2];
+                    assert!(
+                        !c || sim.region().depth(x, sim.time) <= hysteresis,
+                        "step {}: coarse particle {i} deep in the fine region after a pass",
+                        sim.step
+                    );
+                }
+            }
+        }
+        let mut slots = s.slot.clone();
+        slots.dedup();
+        assert_eq!(slots.len(), s.slot.len(), "a slot appears twice");
+        assert_eq!(
+            fine_equivalents(sim),
+            n0,
+            "step {}: a particle was lost or duplicated",
+            sim.step
+        );
+        let m = total_mass(sim);
+        assert!(
+            (m - m0).abs() <= 1e-13 * m0,
+            "step {}: mass {m0} -> {m}",
+            sim.step
+        );
+    }
+}
+
+#[test]
+fn crossing_interface_splits_and_merges_and_conserves_mass_and_momentum() {
+    let scene = common::scene("rpf2d_cross", &["dx=0.025"]);
+    let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
+    run_checked(&mut sim, 1.5);
+    let t = sim.totals;
+    eprintln!(
+        "crossing scene, dx = 0.025, t = 1.5: {} splits, {} merges in {} passes; worst pass: \
+         mass {:.1e}, momentum {:.1e} (relative); kinetic energy removed by merges {:.3e}",
+        t.splits, t.merges, t.passes, t.max_mass_error, t.max_momentum_error, t.kinetic_energy_lost
+    );
+    assert!(t.splits > 200 && t.merges > 200, "{t:?}");
+    assert!(
+        t.max_mass_error < 1e-14 && t.max_momentum_error < 1e-14,
+        "{t:?}"
+    );
+    assert!(t.kinetic_energy_lost > 0.0);
+}
+
+#[test]
+fn bands_along_the_flow_never_split_or_merge() {
+    let scene = common::scene("rpf2d_mr", &["dx=0.025"]);
+    let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
+    assert_eq!(sim.len(), 40 * 40 + 20 * 20);
+    run_checked(&mut sim, 1.0);
+    assert_eq!((sim.totals.splits, sim.totals.merges), (0, 0));
+    // and the flow is the analytic one in both halves
+    let s = sim.state();
+    for coarse in [false, true] {
+        let mut p = s.particles.clone();
+        let keep: Vec<usize> = (0..p.len()).filter(|&i| s.coarse[i] == coarse).collect();
+        p.positions = keep
+            .iter()
+            .flat_map(|&i| s.particles.positions[2 * i..2 * i + 2].to_vec())
+            .collect();
+        p.velocities = keep
+            .iter()
+            .flat_map(|&i| s.particles.velocities[2 * i..2 * i + 2].to_vec())
+            .collect();
+        p.mass = keep.iter().map(|&i| s.particles.mass[i]).collect();
+        let prof = rpf_profile(&p, &scene, sim.time, 40).unwrap();
+        eprintln!(
+            "dual RPF dx = 0.025, t = 1, {} particles: {:.2}%",
+            if coarse { "coarse" } else { "fine" },
+            100.0 * prof.rel_l2
+        );
+        assert!(prof.rel_l2 < 0.02, "{}", prof.rel_l2);
+    }
+}
+
+#[test]
+fn a_capacity_that_runs_out_fails_with_the_numbers() {
+    let scene = common::scene(
+        "rpf2d_cross",
+        &["dx=0.025", "multi_resolution.capacity=1530"],
+    );
+    let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
+    assert_eq!(sim.len(), 1520);
+    let err = loop {
+        match sim.advance() {
+            Ok(_) => assert!(sim.time < 1.0, "capacity never ran out"),
+            Err(e) => break e,
+        }
+    };
+    let msg = err.to_string();
+    eprintln!("{msg}");
+    assert!(
+        matches!(
+            err,
+            SphError::Multires(MultiresError::Capacity { capacity: 1530, .. })
+        ),
+        "{msg}"
+    );
+    assert!(msg.contains("1530") && msg.contains("more"), "{msg}");
+    // an initial state that does not fit is refused up front
+    let scene = common::scene(
+        "rpf2d_cross",
+        &["dx=0.025", "multi_resolution.capacity=100"],
+    );
+    let e = DualSimulation::new(&scene, &common::cpu())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("100") && e.contains("1520"), "{e}");
+}
+
+/// Mean |u_x| error of a dual run against a single-resolution run at the same time.
+fn compare_single(dual_scene: &Scene, single_dx: f64, t: f64) -> (f64, usize, usize) {
+    let dev = common::cpu();
+    let mut dual = DualSimulation::new(dual_scene, &dev).unwrap();
+    let dt = dual_scene.dt.unwrap();
+    let mut single_scene =
+        common::scene("rpf2d", &[&format!("dx={single_dx}"), &format!("dt={dt}")]);
+    single_scene.t_end = t;
+    let mut single = Simulation::new(&single_scene, &dev).unwrap();
+    while dual.time < t - 1e-12 {
+        dual.advance().unwrap();
+        single.advance().unwrap();
+    }
+    let a = rpf_profile(&dual.state().particles, dual_scene, t, 20).unwrap();
+    let b = rpf_profile(&single.particles().unwrap(), &single_scene, t, 20).unwrap();
+    let diff = a
+        .sph
+        .iter()
+        .zip(&b.sph)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    (diff, dual.len(), single.particles().unwrap().len())
+}
+
+#[test]
+fn all_fine_and_all_coarse_match_single_resolution_runs() {
+    // a fine region covering the box: the fine lattice; an empty one: the coarse lattice.
+    // Density by eq. (11) instead of eq. (10) is the only difference.
+    let all_fine = common::scene(
+        "rpf2d_mr",
+        &[
+            "dx=0.025",
+            "dt=0.0005",
+            "multi_resolution.fine_region=[{kind: band, axis: 0, lo: 0.0, hi: 1.0}]",
+        ],
+    );
+    let (diff, n_dual, n_single) = compare_single(&all_fine, 0.025, 0.5);
+    eprintln!("all fine: {n_dual} vs {n_single} particles, profile differs by {diff:.2e}");
+    assert_eq!(n_dual, n_single);
+    assert!(diff < 2e-3, "{diff}");
+    let all_coarse = common::scene(
+        "rpf2d_mr",
+        &["dx=0.025", "dt=0.0005", "multi_resolution.fine_region=[]"],
+    );
+    let (diff, n_dual, n_single) = compare_single(&all_coarse, 0.05, 0.5);
+    eprintln!("all coarse: {n_dual} vs {n_single} particles, profile differs by {diff:.2e}");
+    assert_eq!(n_dual, n_single);
+    assert!(diff < 2e-3, "{diff}");
+}
+
+#[test]
+fn odd_regions_run_or_fail_clearly() {
+    let dev = common::cpu();
+    // a fine region that contains no particle (a disc between coarse cell centres,
+    // smaller than the hysteresis band): nothing splits
+    let empty = common::scene(
+        "rpf2d_mr",
+        &[
+            "dx=0.025",
+            "multi_resolution.fine_region=[{kind: sphere, centre: [0.5, 0.5], radius: 0.01}]",
+        ],
+    );
+    let mut sim = DualSimulation::new(&empty, &dev).unwrap();
+    assert!(sim.state().coarse.iter().all(|&c| c));
+    run_checked(&mut sim, 0.3);
+    assert_eq!(sim.totals.splits, 0);
+    // an interface exactly on a row of coarse particles (y = 0.525): depth 0 is coarse,
+    // the flow runs along it, nothing crosses
+    let rows = common::scene(
+        "rpf2d_mr",
+        &[
+            "dx=0.025",
+            "multi_resolution.fine_region=[{kind: band, axis: 1, lo: 0.525, hi: 1.525}]",
+        ],
+    );
+    let mut sim = DualSimulation::new(&rows, &dev).unwrap();
+    let s = sim.state();
+    for (i, &c) in s.coarse.iter().enumerate() {
+        let y = s.particles.positions[2 * i + 1];
+        if (y - 0.525).abs() < 1e-12 || (y - 1.525).abs() < 1e-12 {
+            assert!(c, "a particle on the interface row must be coarse");
+        }
+    }
+    run_checked(&mut sim, 0.3);
+    assert_eq!((sim.totals.splits, sim.totals.merges), (0, 0));
+    // a region drifting across the flow: the interface sweeps over particles at rest
+    // relative to it, so they split and merge
+    let moving = common::scene(
+        "rpf2d_mr",
+        &[
+            "dx=0.025",
+            "multi_resolution.fine_region=[{kind: band, axis: 1, lo: 0.0, hi: 1.0, velocity: [0.0, 0.5]}]",
+        ],
+    );
+    let mut sim = DualSimulation::new(&moving, &dev).unwrap();
+    run_checked(&mut sim, 0.5);
+    eprintln!("moving band: {:?}", sim.totals);
+    assert!(
+        sim.totals.splits > 50 && sim.totals.merges > 50,
+        "{:?}",
+        sim.totals
+    );
+    assert!(sim.totals.max_mass_error < 1e-14 && sim.totals.max_momentum_error < 1e-14);
+}
+
+#[test]
+fn dual_resolution_scene_errors_name_the_key() {
+    let path = common::root().join("configs/scenes/rpf2d_mr.yaml");
+    for (ov, key) in [
+        (
+            "multi_resolution.hysteresis=0.5",
+            "multi_resolution.hysteresis",
+        ),
+        ("multi_resolution.every=0", "multi_resolution.every"),
+        ("dx=0.03", "dx"),
+        ("engine=tensor", "multi_resolution"),
+        (
+            "multi_resolution.fine_region=[{kind: band, axis: 3, lo: 0, hi: 1}]",
+            "axis",
+        ),
+        (
+            "multi_resolution.fine_region=[{kind: disc, radius: 1}]",
+            "fine_region",
+        ),
+        ("multi_resolution.capacity=0", "multi_resolution.capacity"),
+        ("transport_velocity={}", "multi_resolution"),
+    ] {
+        let e = Scene::load(&path, &[ov.to_string()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rpf2d_mr.yaml") && e.contains(key), "{ov}: {e}");
+    }
+}
