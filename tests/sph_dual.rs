@@ -253,6 +253,25 @@ fn odd_regions_run_or_fail_clearly() {
 }
 
 #[test]
+fn the_single_resolution_solver_refuses_a_dual_scene() {
+    let scene = common::scene("rpf2d_mr", &[]);
+    let e = Simulation::new(&scene, &common::cpu())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("multi_resolution") && e.contains("DualSimulation"),
+        "{e}"
+    );
+    let single = common::scene("rpf2d", &[]);
+    let e = DualSimulation::new(&single, &common::cpu())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("multi_resolution") && e.contains("rpf2d"), "{e}");
+}
+
+#[test]
 fn dual_resolution_scene_errors_name_the_key() {
     let path = common::root().join("configs/scenes/rpf2d_mr.yaml");
     for (ov, key) in [

@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use burn::tensor::Device;
 use serde::Serialize;
 
@@ -72,5 +72,158 @@ pub fn bench_sph(scene: &Scene, case: BenchCase, device: &Device) -> Result<SphB
         steps: case.steps,
         seconds_per_step: spp,
         particle_steps_per_second: n as f64 / spp,
+    })
+}
+
+/// Cost of one split/merge pass against one dual-resolution solver step.
+#[derive(Clone, Debug, Serialize)]
+pub struct MultiresBench {
+    /// Live particles.
+    pub n: usize,
+    /// Node capacity.
+    pub capacity: usize,
+    /// Real splits and merges in the timed pass.
+    pub splits: usize,
+    /// Merges.
+    pub merges: usize,
+    /// Median seconds of the host assignment ([`mrflow_multires::plan`]).
+    pub plan_s: f64,
+    /// Median seconds of the device apply (upload of the plan, merge, split, read-back).
+    pub apply_s: f64,
+    /// Median seconds of one solver step without a pass.
+    pub step_s: f64,
+}
+
+/// Times the pass of the crossing scene `scene` (with `dx` replaced) on a state in which
+/// the fine band has moved by `3 dx` since the particles were placed, so a column of
+/// coarse particles is due to split and a column of fine ones to merge; and a solver
+/// step of the same state. Medians of `repeats`.
+pub fn bench_multires(
+    scene: &Scene,
+    dx: f64,
+    repeats: usize,
+    device: &Device,
+) -> Result<MultiresBench> {
+    use burn::tensor::{DType, Tensor, TensorData};
+    use mrflow_multires::apply::{Nodes, Periodicity, PlanTensors, apply};
+    use mrflow_multires::{AssignParams, Capacity, NodeView, Region, Shape, plan};
+
+    let mut s = scene.clone();
+    s.dx = dx;
+    s.dt = None;
+    s.t_end = 1e9;
+    let mr = s
+        .multi_resolution
+        .as_mut()
+        .context("the benchmark scene needs a multi_resolution section")?;
+    mr.every = u64::MAX;
+    s.validate(std::path::Path::new("benchmark scene"))?;
+    let mut sim = mrflow_sph::dual::DualSimulation::new(&s, device)?;
+    let st = sim.state();
+    let dim = s.dim();
+    let n = st.coarse.len();
+    let cap = sim.capacity();
+    let geometry = sim.region().geometry().clone();
+    // the same shapes, drifting by 3 dx along x in one time unit, seen at t = 1
+    let shifted: Vec<Shape> = sim
+        .region()
+        .shapes()
+        .iter()
+        .cloned()
+        .map(|sh| match sh {
+            Shape::Band { axis, lo, hi, .. } => Shape::Band {
+                axis,
+                lo,
+                hi,
+                velocity: Some(
+                    (0..dim)
+                        .map(|k| if k == 0 { 3.0 * dx } else { 0.0 })
+                        .collect(),
+                ),
+            },
+            other => other,
+        })
+        .collect();
+    let region = Region::new(shifted, geometry.clone(), "benchmark")?;
+    let mr = s.multi_resolution.as_ref().context("checked above")?;
+    let params = AssignParams {
+        dx_fine: dx,
+        hysteresis: mr.hysteresis * dx,
+        max_group_radius: mr.max_group_radius * dx,
+    };
+    let capacity = Capacity {
+        nodes: cap.nodes,
+        merges: cap.merges.max(n / 4),
+        splits: cap.splits.max(n / 4),
+    };
+    let c = capacity.nodes;
+    let mut x = vec![0.0; c * dim];
+    let mut v = vec![0.0; c * dim];
+    let mut m = vec![0.0; c];
+    let mut live = vec![false; c];
+    let mut coarse = vec![false; c];
+    for i in 0..n {
+        x[i * dim..(i + 1) * dim].copy_from_slice(&st.particles.positions[i * dim..(i + 1) * dim]);
+        v[i * dim..(i + 1) * dim].copy_from_slice(&st.particles.velocities[i * dim..(i + 1) * dim]);
+        m[i] = st.particles.mass[i];
+        live[i] = true;
+        coarse[i] = st.coarse[i];
+    }
+    let view = NodeView {
+        positions: &x,
+        masses: &m,
+        live: &live,
+        coarse: &coarse,
+    };
+    let median = |mut t: Vec<f64>| {
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    };
+    let mut plans = Vec::new();
+    let mut last = None;
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        let p = plan(&region, 1.0, view, &params, &capacity)?;
+        plans.push(start.elapsed().as_secs_f64());
+        last = Some(p);
+    }
+    let p = last.context("at least one repeat")?;
+    let flags = |f: &[bool]| -> Vec<f64> { f.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect() };
+    let t2 = |data: Vec<f64>, cols: usize| {
+        Tensor::<2>::from_data(TensorData::new(data, [c, cols]), (device, DType::F64))
+    };
+    let geo = Periodicity::of(&geometry);
+    let mut applies = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let nodes = Nodes {
+            positions: t2(x.clone(), dim),
+            velocities: t2(v.clone(), dim),
+            masses: t2(m.clone(), 1),
+            live: t2(flags(&live), 1),
+            coarse: t2(flags(&coarse), 1),
+            fields: Some(t2(vec![1.0; c], 1)),
+        };
+        let start = Instant::now();
+        let out = apply(nodes, &PlanTensors::new(&p, device, DType::F64), &geo, dx);
+        let back = out.positions.into_data().convert::<f64>();
+        let _ = out.masses.into_data();
+        applies.push(start.elapsed().as_secs_f64());
+        drop(back);
+    }
+    let mut steps = Vec::new();
+    sim.advance()?;
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        sim.advance()?;
+        steps.push(start.elapsed().as_secs_f64());
+    }
+    Ok(MultiresBench {
+        n,
+        capacity: c,
+        splits: p.report.splits,
+        merges: p.report.merges,
+        plan_s: median(plans),
+        apply_s: median(applies),
+        step_s: median(steps),
     })
 }

@@ -16,6 +16,8 @@ pub mod pictures;
 pub mod plot;
 /// Running a scene into a dataset.
 pub mod simulate;
+/// Accuracy against cost of dual resolution.
+pub mod tradeoff;
 /// Validation against analytic solutions.
 pub mod validate;
 

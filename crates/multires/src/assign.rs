@@ -30,7 +30,8 @@ pub struct AssignParams {
     /// from being a merge candidate at once (`validate` checks).
     pub hysteresis: f64,
     /// Cap on a merge group's size: every member lies within this distance of the
-    /// candidate that leads the group.
+    /// group's centre of mass. A square of four fine particles has `dx_fine / sqrt(2)`;
+    /// a column of four, `1.5 dx_fine`.
     pub max_group_radius: f64,
 }
 
@@ -57,11 +58,13 @@ impl AssignParams {
                 ),
             ));
         }
-        if !(self.max_group_radius.is_finite() && self.max_group_radius >= self.dx_fine) {
+        if !(self.max_group_radius.is_finite()
+            && self.max_group_radius >= self.dx_fine * 0.75f64.sqrt())
+        {
             return Err(bad(
                 "max_group_radius",
                 self.max_group_radius,
-                "must be finite and at least dx_fine",
+                "must be finite and at least dx_fine sqrt(3)/2 (a cube of eight fine particles)",
             ));
         }
         Ok(())
@@ -91,7 +94,7 @@ pub struct PlanReport {
     pub split_no_room: usize,
     /// Node slots the skipped splits would need beyond the capacity.
     pub node_shortfall: usize,
-    /// Merge candidates left ungrouped (too few candidates within the group cap, or the
+    /// Merge candidates left ungrouped for now (no group within the size cap, or the
     /// group's centre of mass not inside the coarse region).
     pub ungrouped: usize,
 }
@@ -207,6 +210,12 @@ pub fn plan(
     };
 
     // --- merges (Algorithm 2) ---
+    // The seed groups each candidate with its three nearest fellow candidates. Where
+    // particles leave the fine region column by column, the three nearest are the lead's
+    // column, and the coarse particles made from such columns sit 4 dx apart in one
+    // direction and dx in the other. So each group here is a lattice square (cube) with
+    // the lead as a corner, the most compact one available, within the size cap; only a
+    // lead without one falls back to its nearest candidates.
     let mut candidates: Vec<usize> = (0..n)
         .filter(|&i| nodes.live[i] && !nodes.coarse[i] && depth[i] < -params.hysteresis)
         .collect();
@@ -217,16 +226,16 @@ pub fn plan(
     let mut freed = Vec::new();
     if !candidates.is_empty() {
         let cand_pos: Vec<f64> = candidates.iter().flat_map(|&i| x(i).to_vec()).collect();
+        // members lie within 2 R of the lead when all lie within R of the centre of mass
         let near = search(
             &cand_pos,
-            Radius::Uniform(params.max_group_radius),
+            Radius::Uniform(2.0 * params.max_group_radius),
             geometry,
             SearchMethod::CellList,
             false,
         )?;
         let mut used = vec![false; candidates.len()];
-        let mut d = vec![0.0; dim];
-        let mut com = vec![0.0; dim];
+        let mut scratch = Grouping::new(dim);
         for c in 0..candidates.len() {
             if used[c] {
                 continue;
@@ -244,35 +253,25 @@ pub fn plan(
                 continue;
             }
             others.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            others.truncate(group - 1);
-            // centre of mass, by minimum-image offsets from the lead
-            let mut m = nodes.masses[lead];
-            com.iter_mut().for_each(|c| *c = 0.0);
-            for &(_, s) in &others {
-                let j = candidates[s];
-                geometry.displacement(x(j), x(lead), &mut d);
-                for k in 0..dim {
-                    com[k] += nodes.masses[j] * d[k];
-                }
-                m += nodes.masses[j];
-            }
-            for (c, &xl) in com.iter_mut().zip(x(lead)) {
-                *c = xl + *c / m;
-            }
-            geometry.wrap(&mut com);
+            let pool: Vec<usize> = others.iter().map(|&(_, s)| candidates[s]).collect();
+            let Some((members, com)) = scratch.most_compact(lead, &pool, &nodes, geometry, params)
+            else {
+                report.ungrouped += 1;
+                continue;
+            };
             if region.depth(&com, t) >= -params.hysteresis {
                 report.ungrouped += 1;
                 continue;
             }
             used[c] = true;
-            for &(_, s) in &others {
-                used[s] = true;
+            for &k in &members {
+                used[others[k].1] = true;
             }
             if merge_valid.len() < capacity.merges {
                 merge_members.push(lead as u32);
-                for &(_, s) in &others {
-                    merge_members.push(candidates[s] as u32);
-                    freed.push(candidates[s]);
+                for &k in &members {
+                    merge_members.push(pool[k] as u32);
+                    freed.push(pool[k]);
                 }
                 merge_valid.push(true);
             } else {
@@ -338,4 +337,143 @@ pub fn plan(
         split_valid,
         report,
     })
+}
+
+/// Scratch space for choosing merge groups.
+struct Grouping {
+    dim: usize,
+    offsets: Vec<f64>,
+    taken: Vec<bool>,
+}
+
+impl Grouping {
+    fn new(dim: usize) -> Self {
+        Self {
+            dim,
+            offsets: Vec::new(),
+            taken: Vec::new(),
+        }
+    }
+
+    /// The most compact group of `2^dim` made of `lead` and members of `pool` (indices
+    /// into it): for each of the `2^dim` lattice cubes that have the lead as a corner, the
+    /// candidate nearest to each other corner (within `dx_fine / 2` of it), kept if every
+    /// member lies within `max_group_radius` of the group's centre of mass; of those, the
+    /// one with the smallest mass-weighted second moment. Without any, the `2^dim - 1`
+    /// nearest (`pool` is sorted by distance) if they lie within twice the cap of their
+    /// centre of mass (the seed's rule, for leftovers). Returns the members and the
+    /// centre (wrapped into the box). Offsets are minimum-image offsets from the lead, so
+    /// groups across a periodic face are found too.
+    fn most_compact(
+        &mut self,
+        lead: usize,
+        pool: &[usize],
+        nodes: &NodeView<'_>,
+        geometry: &mrflow_graphs::PeriodicBox,
+        params: &AssignParams,
+    ) -> Option<(Vec<usize>, Vec<f64>)> {
+        let dim = self.dim;
+        let corners = 1usize << dim;
+        let x = |i: usize| &nodes.positions[i * dim..(i + 1) * dim];
+        self.offsets.clear();
+        self.offsets.resize(pool.len() * dim, 0.0);
+        for (p, &j) in pool.iter().enumerate() {
+            geometry.displacement(x(j), x(lead), &mut self.offsets[p * dim..(p + 1) * dim]);
+        }
+        let tolerance2 = 0.25 * params.dx_fine * params.dx_fine;
+        let cap2 = params.max_group_radius * params.max_group_radius;
+        let m_lead = nodes.masses[lead];
+        let mut best: Option<(f64, Vec<usize>, [f64; 3])> = None;
+        let mut members = Vec::with_capacity(corners - 1);
+        for orientation in 0..corners {
+            members.clear();
+            self.taken.clear();
+            self.taken.resize(pool.len(), false);
+            for corner in 1..corners {
+                let mut target = [0.0; 3];
+                for (a, t) in target.iter_mut().enumerate().take(dim) {
+                    if (corner >> a) & 1 == 1 {
+                        let sign = if (orientation >> a) & 1 == 1 {
+                            -1.0
+                        } else {
+                            1.0
+                        };
+                        *t = sign * params.dx_fine;
+                    }
+                }
+                let nearest = (0..pool.len())
+                    .filter(|&p| !self.taken[p])
+                    .map(|p| {
+                        let o = &self.offsets[p * dim..(p + 1) * dim];
+                        let d2: f64 = (0..dim).map(|a| (o[a] - target[a]).powi(2)).sum();
+                        (d2, p)
+                    })
+                    .filter(|&(d2, _)| d2 <= tolerance2)
+                    .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                match nearest {
+                    Some((_, p)) => {
+                        self.taken[p] = true;
+                        members.push(p);
+                    }
+                    None => break,
+                }
+            }
+            if members.len() != corners - 1 {
+                continue;
+            }
+            let mut m = m_lead;
+            let mut c = [0.0; 3];
+            for &p in &members {
+                let mp = nodes.masses[pool[p]];
+                m += mp;
+                for (a, ca) in c.iter_mut().enumerate().take(dim) {
+                    *ca += mp * self.offsets[p * dim + a];
+                }
+            }
+            c.iter_mut().for_each(|v| *v /= m);
+            let lead_r2: f64 = c[..dim].iter().map(|v| v * v).sum();
+            let mut moment = m_lead * lead_r2;
+            let mut worst = lead_r2;
+            for &p in &members {
+                let o = &self.offsets[p * dim..(p + 1) * dim];
+                let d2: f64 = (0..dim).map(|a| (o[a] - c[a]).powi(2)).sum();
+                moment += nodes.masses[pool[p]] * d2;
+                worst = worst.max(d2);
+            }
+            if worst <= cap2 && best.as_ref().is_none_or(|b| moment < b.0) {
+                best = Some((moment, members.clone(), c));
+            }
+        }
+        if best.is_none() && pool.len() >= corners - 1 {
+            // no lattice cube (leftovers of sheared rows): the seed's nearest candidates,
+            // within twice the size cap
+            let members: Vec<usize> = (0..corners - 1).collect();
+            let mut m = m_lead;
+            let mut c = [0.0; 3];
+            for &p in &members {
+                let mp = nodes.masses[pool[p]];
+                m += mp;
+                for (a, ca) in c.iter_mut().enumerate().take(dim) {
+                    *ca += mp * self.offsets[p * dim + a];
+                }
+            }
+            c.iter_mut().for_each(|v| *v /= m);
+            let mut worst: f64 = c[..dim].iter().map(|v| v * v).sum();
+            for &p in &members {
+                let o = &self.offsets[p * dim..(p + 1) * dim];
+                worst = worst.max((0..dim).map(|a| (o[a] - c[a]).powi(2)).sum());
+            }
+            if worst <= 4.0 * cap2 {
+                best = Some((0.0, members, c));
+            }
+        }
+        best.map(|(_, members, c)| {
+            let mut com = x(lead).to_vec();
+            for (a, v) in com.iter_mut().enumerate() {
+                *v += c[a];
+            }
+            geometry.wrap(&mut com);
+            (members, com)
+        })
+    }
 }

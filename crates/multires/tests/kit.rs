@@ -176,7 +176,7 @@ fn band_scene(
     let params = AssignParams {
         dx_fine: dx_f,
         hysteresis: dx_f,
-        max_group_radius: 2.5 * dx_f,
+        max_group_radius: dx_f,
     };
     (region, h, params)
 }
@@ -290,7 +290,7 @@ fn merges_and_splits_conserve_mass_and_momentum_and_account_for_every_particle()
         let p = plan(&region, 0.0, before.view(), &params, &caps).unwrap();
         let r = p.report;
         eprintln!("{dim}D: {r:?}");
-        assert!(r.merges > 20 && r.splits > 20, "{r:?}");
+        assert!(r.merges >= 10 && r.splits >= 10, "{r:?}");
         p.check_capacity().unwrap();
         let dev = cpu();
         let pt = PlanTensors::new(&p, &dev, DType::F64);
@@ -851,5 +851,58 @@ fn fields_are_mass_weighted_on_merge_and_inherited_on_split() {
             let t = t as usize;
             assert_eq!(&f[2 * t..2 * t + 2], &field[2 * parent..2 * parent + 2]);
         }
+    }
+}
+
+#[cfg(feature = "wgpu")]
+#[test]
+fn apply_on_wgpu_matches_the_cpu() {
+    // Mesa's software Vulkan driver in CI, a GPU elsewhere; f32 as most GPUs lack f64
+    let gpu = Device::wgpu(burn::tensor::DeviceKind::DefaultDevice);
+    let (region, before, params) = band_scene(2, 0.025, 0.1, 4000, 10);
+    let p = plan(
+        &region,
+        0.0,
+        before.view(),
+        &params,
+        &capacity(&before, 400, 400),
+    )
+    .unwrap();
+    assert!(p.report.merges > 0 && p.report.splits > 0);
+    let geo = Periodicity::of(region.geometry());
+    let on = |dev: &Device, dtype: DType| {
+        let n = before.m.len();
+        let t = |v: Vec<f64>, c: usize| {
+            Tensor::<2>::from_data(TensorData::new(v, [n, c]), (dev, dtype))
+        };
+        let h = before.to_device(&cpu());
+        let back = |x: Tensor<2>| x.into_data().convert::<f64>().try_to_vec::<f64>().unwrap();
+        let nodes = Nodes {
+            positions: t(back(h.positions), 2),
+            velocities: t(back(h.velocities), 2),
+            masses: t(back(h.masses), 1),
+            live: t(back(h.live), 1),
+            coarse: t(back(h.coarse), 1),
+            fields: None,
+        };
+        Host::from_device(
+            &apply(nodes, &PlanTensors::new(&p, dev, dtype), &geo, 0.025),
+            2,
+        )
+    };
+    for dtype in [DType::F32, DType::F64] {
+        let a = on(&cpu(), dtype);
+        let b = on(&gpu, dtype);
+        assert_eq!(a.live, b.live);
+        assert_eq!(a.coarse, b.coarse);
+        let worst =
+            a.x.iter()
+                .chain(&a.v)
+                .chain(&a.m)
+                .zip(b.x.iter().chain(&b.v).chain(&b.m))
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+        eprintln!("apply wgpu vs flex {dtype:?}: max difference {worst:.2e}");
+        assert!(worst < 1e-6, "{dtype:?}: {worst}");
     }
 }

@@ -4,7 +4,15 @@
 //! seed eq. (11) `rho_i = sum_j m_j W_ij / sum_j V_j W_ij` with `V_j = m_j/rho_j` of the
 //! previous evaluation, the momentum equation (12) with `W_ij = W(r, h_ij)`, the same
 //! predictor-corrector as the single-resolution engines and the time step of the finest
-//! `h`. Every `every` steps a pass of the multires kit splits coarse particles that
+//! `h`.
+//!
+//! One change to eq. (12): the pair weight `V_i^2 + V_j^2` becomes `2 V_i V_j`. The two
+//! are equal for equal volumes, but where a fine particle (volume `V`) meets a coarse one
+//! (`4 V` in 2D) only `sum_j V_j grad W_ij` vanishes for a uniform state, so with the
+//! original weight a constant (background) pressure pushes particles across the
+//! interface. Both are antisymmetric in the pair, so momentum stays exact. Measured on the
+//! crossing RPF scene at dx = 0.025: profile error at t = 1 of 6.4% with `V_i^2 + V_j^2`,
+//! 0.7% with `2 V_i V_j` (README, dual resolution). Every `every` steps a pass of the multires kit splits coarse particles that
 //! entered the fine region and merges fine ones that entered the coarse region (planned on
 //! the host, applied as tensor operations on the device).
 //!
@@ -109,7 +117,7 @@ impl DualSimulation {
             .multi_resolution
             .as_ref()
             .ok_or_else(|| SphError::SceneValue {
-                path: crate::scene::inline_source(),
+                path: format!("scene `{}`", scene.name).into(),
                 key: "multi_resolution".into(),
                 value: "absent".into(),
                 reason: "a dual-resolution run needs a multi_resolution section".into(),
@@ -605,7 +613,7 @@ impl DualSimulation {
                 let r = r2.sqrt();
                 let vol_j = self.mass[j] / rho[j];
                 let p_avg = (rho[j] * p[i] + rho[i] * p[j]) / (rho[i] + rho[j]);
-                let coef = (vol_i * vol_i + vol_j * vol_j) * k.dw_dr(r) / r;
+                let coef = 2.0 * vol_i * vol_j * k.dw_dr(r) / r;
                 for (kk, fk) in f.iter_mut().enumerate() {
                     let v_ij = vel[i * D + kk] - vel[j * D + kk];
                     *fk += coef * (eta * v_ij - p_avg * d[kk]);

@@ -102,8 +102,9 @@ pub struct MultiResolution {
     /// centre of mass are this deep inside the coarse region. At least `1/sqrt(2)`.
     #[serde(default = "default_hysteresis")]
     pub hysteresis: f64,
-    /// Largest distance of a merge group's members from its lead, in units of `dx`
-    /// (default `2.5`).
+    /// Largest distance of a merge group's members from the group's centre of mass, in
+    /// units of `dx` (default `1.0`: a square of four has `0.71`, a column of four `1.5`).
+    /// Of a candidate's nearest fellow candidates, the most compact group is merged.
     #[serde(default = "default_group_radius")]
     pub max_group_radius: f64,
     /// Node capacity (default: as many as an all-fine lattice holds, so it never runs
@@ -125,7 +126,7 @@ fn default_hysteresis() -> f64 {
 }
 
 fn default_group_radius() -> f64 {
-    2.5
+    1.0
 }
 
 /// The transport-velocity formulation of Adami, Hu & Adams (2013, JCP 241:292): particles
@@ -385,11 +386,12 @@ impl Scene {
                         .into(),
                 ));
             }
-            if !(mr.max_group_radius.is_finite() && mr.max_group_radius >= 1.0) {
+            if !(mr.max_group_radius.is_finite() && mr.max_group_radius >= 0.75f64.sqrt()) {
                 return Err(bad(
                     "multi_resolution.max_group_radius",
                     mr.max_group_radius.to_string(),
-                    "must be at least 1 (in units of dx)".into(),
+                    "must be at least sqrt(3)/2 (in units of dx), the radius of a cube of eight"
+                        .into(),
                 ));
             }
             if mr.capacity == Some(0) {

@@ -57,6 +57,17 @@ impl Simulation {
         time: f64,
         device: &Device,
     ) -> Result<Self, SphError> {
+        if scene.multi_resolution.is_some() {
+            return Err(SphError::SceneValue {
+                path: format!("scene `{}`", scene.name).into(),
+                key: "multi_resolution".into(),
+                value: scene.name.clone(),
+                reason: "this is a dual-resolution scene: run it with \
+                         mrflow_sph::dual::DualSimulation (the sph binary cannot write \
+                         dual-resolution datasets yet)"
+                    .into(),
+            });
+        }
         let dim = scene.dim();
         let n = particles.mass.len();
         if particles.dim != dim

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use mrflow_app::bench::{BenchCase, bench_sph};
+use mrflow_app::bench::{BenchCase, bench_multires, bench_sph};
 use mrflow_app::device::{DeviceArg, available};
 use mrflow_sph::{EngineKind, Precision, Scene};
 
@@ -37,6 +37,21 @@ enum What {
         /// Particle spacings to time (3,200 and 12,800 particles for RPF).
         #[arg(long, default_values_t = vec![0.025, 0.0125])]
         dx: Vec<f64>,
+    },
+    /// Split/merge pass (host plan, device apply) against a dual-resolution solver step.
+    Multires {
+        /// Dual-resolution scene (its fine region is moved by 3 dx to make work).
+        #[arg(long, default_value = "configs/scenes/rpf2d_cross.yaml")]
+        scene: PathBuf,
+        /// Fine spacings: 1/56 and 1/316 give about 3,100 and 100,000 particles.
+        #[arg(long, default_values_t = vec![1.0 / 56.0, 1.0 / 316.0])]
+        dx: Vec<f64>,
+        /// Repeats (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Device of the apply step.
+        #[arg(long, value_enum, default_value = "flex")]
+        device: DeviceArg,
     },
 }
 
@@ -101,6 +116,34 @@ fn main() -> Result<()> {
                         r.particle_steps_per_second / b
                     );
                 }
+            }
+        }
+        What::Multires {
+            scene,
+            dx,
+            repeats,
+            device,
+        } => {
+            let scene = Scene::load(&scene, &[])?;
+            let dev = device.device()?;
+            println!(
+                "| particles | capacity | splits | merges | plan (host) s | apply ({device:?}) s | solver step s | plan / step | apply / step |"
+            );
+            println!("|---|---|---|---|---|---|---|---|---|");
+            for &dx in &dx {
+                let r = bench_multires(&scene, dx, repeats, &dev)?;
+                println!(
+                    "| {} | {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.2} |",
+                    r.n,
+                    r.capacity,
+                    r.splits,
+                    r.merges,
+                    r.plan_s,
+                    r.apply_s,
+                    r.step_s,
+                    r.plan_s / r.step_s,
+                    r.apply_s / r.step_s
+                );
             }
         }
     }

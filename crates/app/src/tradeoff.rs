@@ -1,0 +1,340 @@
+//! Accuracy against cost of the dual-resolution solver on the reverse Poiseuille flow:
+//! fine-only, coarse-only and dual-resolution runs (bands along the flow, interface across
+//! it) against the analytic series, each with its run time per simulated time unit.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::tensor::Device;
+use serde::Serialize;
+
+use mrflow_multires::Region;
+use mrflow_sph::dual::DualSimulation;
+use mrflow_sph::{Particles, Scene, Simulation};
+
+use crate::plot::{LinePlot, Mark, Series, line_plot};
+use crate::validate::{PROFILE_BINS, Profile, rpf_profile, validation_dt};
+
+/// Profile errors of one run at one time.
+#[derive(Clone, Debug, Serialize)]
+pub struct TradePoint {
+    /// Simulated time.
+    pub time: f64,
+    /// Relative L2 error of `u_x(y)` over all particles.
+    pub all: f64,
+    /// The same over the particles inside the reference fine region.
+    pub fine_region: f64,
+    /// The same over the particles outside it.
+    pub coarse_region: f64,
+    /// The whole profile (for the plot).
+    pub profile: Profile,
+}
+
+/// One run of the comparison.
+#[derive(Clone, Debug, Serialize)]
+pub struct TradeRun {
+    /// What it is (`fine only`, ...).
+    pub label: String,
+    /// Particles at the start and at the end.
+    pub particles: (usize, usize),
+    /// Time step.
+    pub dt: f64,
+    /// Wall time of the run (s), without set-up and measurement.
+    pub wall_s: f64,
+    /// Wall seconds per simulated time unit.
+    pub wall_per_time: f64,
+    /// Errors at the requested times.
+    pub points: Vec<TradePoint>,
+    /// Splits and merges (dual runs).
+    pub splits: u64,
+    /// Merges.
+    pub merges: u64,
+    /// Kinetic energy removed by merges, relative to the final kinetic energy.
+    pub merge_energy_loss: f64,
+    /// Worst relative mass and momentum change of one split/merge pass.
+    pub conservation: (f64, f64),
+}
+
+/// Scenes of the comparison.
+pub struct TradeScenes<'a> {
+    /// Single-resolution RPF (`rpf2d.yaml`).
+    pub single: &'a Scene,
+    /// Dual resolution with bands along the flow (`rpf2d_mr.yaml`).
+    pub bands: &'a Scene,
+    /// Dual resolution with the interface across the flow (`rpf2d_cross.yaml`).
+    pub crossing: &'a Scene,
+}
+
+fn subset(p: &Particles, keep: impl Fn(&[f64]) -> bool) -> Particles {
+    let d = p.dim;
+    let idx: Vec<usize> = (0..p.len())
+        .filter(|&i| keep(&p.positions[i * d..(i + 1) * d]))
+        .collect();
+    Particles {
+        dim: d,
+        positions: idx
+            .iter()
+            .flat_map(|&i| p.positions[i * d..(i + 1) * d].to_vec())
+            .collect(),
+        velocities: idx
+            .iter()
+            .flat_map(|&i| p.velocities[i * d..(i + 1) * d].to_vec())
+            .collect(),
+        mass: idx.iter().map(|&i| p.mass[i]).collect(),
+    }
+}
+
+fn point(p: &Particles, scene: &Scene, region: &Region, time: f64) -> Result<TradePoint> {
+    let profile = rpf_profile(p, scene, time, PROFILE_BINS)?;
+    let inside = subset(p, |x| region.depth(x, time) > 0.0);
+    let outside = subset(p, |x| region.depth(x, time) <= 0.0);
+    let err = |q: &Particles| -> Result<f64> {
+        if q.is_empty() {
+            Ok(f64::NAN)
+        } else {
+            Ok(rpf_profile(q, scene, time, PROFILE_BINS)?.rel_l2)
+        }
+    };
+    Ok(TradePoint {
+        time,
+        all: profile.rel_l2,
+        fine_region: err(&inside)?,
+        coarse_region: err(&outside)?,
+        profile,
+    })
+}
+
+fn region_of(scene: &Scene) -> Result<Region> {
+    let mr = scene
+        .multi_resolution
+        .as_ref()
+        .with_context(|| format!("scene `{}` has no multi_resolution section", scene.name))?;
+    let geometry = mrflow_graphs::PeriodicBox::new(
+        vec![0.0; scene.dim()],
+        scene.box_size.clone(),
+        scene.periodic.clone(),
+    )?;
+    Ok(Region::new(
+        mr.fine_region.clone(),
+        geometry,
+        "multi_resolution.fine_region",
+    )?)
+}
+
+fn kinetic(p: &Particles) -> f64 {
+    (0..p.len())
+        .map(|i| {
+            let v = &p.velocities[i * p.dim..(i + 1) * p.dim];
+            0.5 * p.mass[i] * v.iter().map(|x| x * x).sum::<f64>()
+        })
+        .sum()
+}
+
+/// Runs the four configurations to each of `times` and measures them. The fine-only
+/// run uses the dual scenes' fine `dx`, the coarse-only one twice that; the dual runs use
+/// the fine-only run's time step (eq. 17 at the fine h), the coarse-only run its own.
+pub fn run_tradeoff(
+    scenes: &TradeScenes<'_>,
+    times: &[f64],
+    device: &Device,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<TradeRun>> {
+    let t_end = times.last().copied().context("no times given")?;
+    if times.windows(2).any(|w| w[1] <= w[0]) {
+        bail!("times must ascend: {times:?}");
+    }
+    let dx = scenes.bands.dx;
+    let bands_region = region_of(scenes.bands)?;
+    let mut runs = Vec::new();
+    for (label, spacing) in [("fine only", dx), ("coarse only", 2.0 * dx)] {
+        let mut s = scenes.single.clone();
+        s.dx = spacing;
+        s.dt = Some(validation_dt(&s, 1.3));
+        s.t_end = t_end;
+        s.validate(Path::new(&format!("{} (dx = {spacing})", s.name)))?;
+        let mut sim = Simulation::new(&s, device)?;
+        let n0 = sim.particles()?.len();
+        let mut points = Vec::new();
+        let mut wall = 0.0;
+        for &t in times {
+            let start = Instant::now();
+            let target = (t / s.dt.unwrap_or(1.0)).round() as u64;
+            while sim.step < target {
+                sim.advance()?;
+                if sim.step % 1000 == 0 {
+                    progress(&format!("{label}: t = {:.3}", sim.time));
+                }
+            }
+            wall += start.elapsed().as_secs_f64();
+            points.push(point(&sim.particles()?, &s, &bands_region, sim.time)?);
+        }
+        let n1 = sim.particles()?.len();
+        runs.push(TradeRun {
+            label: label.into(),
+            particles: (n0, n1),
+            dt: s.dt.unwrap_or(f64::NAN),
+            wall_s: wall,
+            wall_per_time: wall / t_end,
+            points,
+            splits: 0,
+            merges: 0,
+            merge_energy_loss: 0.0,
+            conservation: (0.0, 0.0),
+        });
+    }
+    let fine_dt = runs[0].dt;
+    for (label, scene) in [
+        ("dual, bands along the flow", scenes.bands),
+        ("dual, interface across the flow", scenes.crossing),
+    ] {
+        let mut s = scene.clone();
+        s.dt = Some(fine_dt);
+        s.t_end = t_end;
+        let region = region_of(&s)?;
+        let mut sim = DualSimulation::new(&s, device)?;
+        let n0 = sim.len();
+        let mut points = Vec::new();
+        let mut wall = 0.0;
+        for &t in times {
+            let start = Instant::now();
+            let target = (t / fine_dt).round() as u64;
+            while sim.step < target {
+                sim.advance()?;
+                if sim.step % 1000 == 0 {
+                    progress(&format!("{label}: t = {:.3}", sim.time));
+                }
+            }
+            wall += start.elapsed().as_secs_f64();
+            points.push(point(&sim.state().particles, &s, &region, sim.time)?);
+        }
+        let end = sim.state().particles;
+        let t = sim.totals;
+        runs.push(TradeRun {
+            label: label.into(),
+            particles: (n0, sim.len()),
+            dt: fine_dt,
+            wall_s: wall,
+            wall_per_time: wall / t_end,
+            points,
+            splits: t.splits,
+            merges: t.merges,
+            merge_energy_loss: t.kinetic_energy_lost / kinetic(&end),
+            conservation: (t.max_mass_error, t.max_momentum_error),
+        });
+    }
+    Ok(runs)
+}
+
+/// The comparison as a Markdown table: one row per run, the errors at each time as
+/// `all (fine region / coarse region)`.
+pub fn markdown(runs: &[TradeRun]) -> String {
+    let Some(first) = runs.first() else {
+        return String::new();
+    };
+    let fine_cost = first.wall_per_time;
+    let mut s = String::from("| run | particles | dt | wall s per time unit | cost vs fine only |");
+    for p in &first.points {
+        s += &format!(" t = {} all (fine / coarse region) |", p.time);
+    }
+    s += " splits | merges | KE removed by merges |\n|---|---|---|---|---|";
+    s += &"---|".repeat(first.points.len() + 3);
+    s += "\n";
+    for r in runs {
+        s += &format!(
+            "| {} | {} -> {} | {:.3e} | {:.1} | {:.2} |",
+            r.label,
+            r.particles.0,
+            r.particles.1,
+            r.dt,
+            r.wall_per_time,
+            r.wall_per_time / fine_cost
+        );
+        for p in &r.points {
+            s += &format!(
+                " {:.2}% ({:.2}% / {:.2}%) |",
+                100.0 * p.all,
+                100.0 * p.fine_region,
+                100.0 * p.coarse_region
+            );
+        }
+        s += &format!(
+            " {} | {} | {:.2}% |\n",
+            r.splits,
+            r.merges,
+            100.0 * r.merge_energy_loss
+        );
+    }
+    s
+}
+
+/// Two plots: the profiles at the last time against the analytic series, and error
+/// against cost.
+pub fn plot(dir: &Path, runs: &[TradeRun]) -> Result<()> {
+    let mut series = Vec::new();
+    if let Some(p) = runs.first().and_then(|r| r.points.last()) {
+        series.push(Series {
+            label: format!("analytic t = {}", p.time),
+            points: p
+                .profile
+                .y
+                .iter()
+                .zip(&p.profile.analytic)
+                .map(|(&y, &u)| (y, u))
+                .collect(),
+            mark: Mark::Line,
+            colour: Some(0),
+        });
+    }
+    for (k, r) in runs.iter().enumerate() {
+        if let Some(p) = r.points.last() {
+            series.push(Series {
+                label: format!("{} ({:.2}%)", r.label, 100.0 * p.all),
+                points: p
+                    .profile
+                    .y
+                    .iter()
+                    .zip(&p.profile.sph)
+                    .map(|(&y, &u)| (y, u))
+                    .collect(),
+                mark: Mark::Dots,
+                colour: Some(k + 1),
+            });
+        }
+    }
+    line_plot(
+        &dir.join("tradeoff_profiles.png"),
+        &LinePlot {
+            title: "RPF u_x(y): fine only, coarse only, dual resolution",
+            x_label: "y",
+            y_label: "u_x",
+            log_y: false,
+            series: &series,
+        },
+    )?;
+    let cost: Vec<Series> = runs
+        .iter()
+        .enumerate()
+        .map(|(k, r)| Series {
+            label: r.label.clone(),
+            points: r
+                .points
+                .iter()
+                .map(|p| (r.wall_per_time, 100.0 * p.all))
+                .collect(),
+            mark: Mark::Dots,
+            colour: Some(k + 1),
+        })
+        .collect();
+    line_plot(
+        &dir.join("tradeoff_cost.png"),
+        &LinePlot {
+            title: "RPF: profile error (all requested times) against run time",
+            x_label: "wall seconds per simulated time unit",
+            y_label: "relative L2 error of u_x(y) [%]",
+            log_y: true,
+            series: &cost,
+        },
+    )?;
+    Ok(())
+}
