@@ -86,6 +86,8 @@ pub struct MultiresBench {
     pub splits: usize,
     /// Merges.
     pub merges: usize,
+    /// Merge candidates left without a group.
+    pub ungrouped: usize,
     /// Median seconds of the host assignment ([`mrflow_multires::plan`]).
     pub plan_s: f64,
     /// Median seconds of the device apply (upload of the plan, merge, split, read-back).
@@ -222,6 +224,7 @@ pub fn bench_multires(
         capacity: c,
         splits: p.report.splits,
         merges: p.report.merges,
+        ungrouped: p.report.ungrouped,
         plan_s: median(plans),
         apply_s: median(applies),
         step_s: median(steps),

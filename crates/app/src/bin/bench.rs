@@ -127,17 +127,18 @@ fn main() -> Result<()> {
             let scene = Scene::load(&scene, &[])?;
             let dev = device.device()?;
             println!(
-                "| particles | capacity | splits | merges | plan (host) s | apply ({device:?}) s | solver step s | plan / step | apply / step |"
+                "| particles | capacity | splits | merges | ungrouped | plan (host) s | apply ({device:?}) s | solver step s | plan / step | apply / step |"
             );
-            println!("|---|---|---|---|---|---|---|---|---|");
+            println!("|---|---|---|---|---|---|---|---|---|---|");
             for &dx in &dx {
                 let r = bench_multires(&scene, dx, repeats, &dev)?;
                 println!(
-                    "| {} | {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.2} |",
+                    "| {} | {} | {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.2} |",
                     r.n,
                     r.capacity,
                     r.splits,
                     r.merges,
+                    r.ungrouped,
                     r.plan_s,
                     r.apply_s,
                     r.step_s,
