@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use mrflow_app::dataset::{METADATA, Metadata, TRAJECTORY, read_trajectory};
 use mrflow_app::pictures::dataset_pictures;
-use mrflow_app::simulate::{Outcome, RunOptions, run_scene};
+use mrflow_app::simulate::{Outcome, RunOptions, run_dual_scene, run_scene};
 use mrflow_sph::{Particles, Simulation};
 
 #[test]
@@ -90,4 +90,51 @@ fn a_truncated_trajectory_is_an_error_naming_the_file() {
     assert!(err.contains("trajectory.npz"), "{err}");
     let err = format!("{:#}", dataset_pictures(&dir).unwrap_err());
     assert!(err.contains("trajectory.npz"), "{err}");
+}
+
+#[test]
+fn a_dual_resolution_run_writes_node_slots_with_per_frame_mass_and_type() {
+    let dir = common::temp_dir("dual-dataset");
+    let scene = common::scene(
+        "rpf2d_cross",
+        &["dx=0.025", "t_end=0.6", "output.every=100"],
+    );
+    let dev = common::cpu();
+    let summary = run_dual_scene(&scene, &RunOptions::new(&dir, &dev)).unwrap();
+    assert_eq!(summary.outcome, Outcome::Complete);
+    let meta: Metadata =
+        serde_json::from_slice(&std::fs::read(dir.join(METADATA)).unwrap()).unwrap();
+    assert!(meta.multi_resolution && meta.complete);
+    let traj = read_trajectory(&dir.join(TRAJECTORY)).unwrap();
+    let (t, n, d) = traj.shape;
+    assert_eq!((n, d), (meta.n_particles, 2));
+    assert_eq!(t, summary.frames);
+    let (mass, kind) = traj.per_frame.clone().expect("per-frame mass and type");
+    let m0: f64 = mass[..n].iter().sum();
+    for f in 0..t {
+        let p = traj.frame(f);
+        let live = kind[f * n..(f + 1) * n].iter().filter(|&&k| k >= 0).count();
+        assert_eq!(p.len(), live);
+        let m: f64 = p.mass.iter().sum();
+        assert!((m - m0).abs() < 1e-12 * m0, "frame {f}: mass {m0} -> {m}");
+        // empty slots are zeros, coarse particles weigh four fine ones
+        for i in 0..n {
+            match kind[f * n + i] {
+                -1 => assert_eq!(mass[f * n + i], 0.0),
+                0 => assert!((mass[f * n + i] - 0.025f64.powi(2)).abs() < 1e-15),
+                1 => assert!((mass[f * n + i] - 0.05f64.powi(2)).abs() < 1e-15),
+                k => panic!("type {k}"),
+            }
+        }
+    }
+    // particles split and merged between the first and the last frame
+    assert_ne!(kind[..n], kind[(t - 1) * n..]);
+    let pictures = dataset_pictures(&dir).unwrap();
+    assert!(pictures.iter().all(|p| common::is_png(p)), "{pictures:?}");
+    // resuming is refused with a clear message, and nothing is lost
+    let mut opts = RunOptions::new(&dir, &dev);
+    opts.resume = true;
+    let e = run_dual_scene(&scene, &opts).unwrap_err().to_string();
+    assert!(e.contains("dual-resolution") && e.contains("resum"), "{e}");
+    assert_eq!(read_trajectory(&dir.join(TRAJECTORY)).unwrap().shape.0, t);
 }

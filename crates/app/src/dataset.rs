@@ -7,6 +7,11 @@
 //! - `trajectory.npz`: `positions` and `velocities` `[T, N, dim]`, `times` `[T]`,
 //!   `mass` `[N]`, `particle_type` `[N]` (int32, 0 = fluid);
 //! - `checkpoint.npz`: the full state at the last frame, to resume an interrupted run.
+//!
+//! A dual-resolution run (`multi_resolution: true` in the metadata) writes its node slots:
+//! `N` is the node capacity, `mass` and `particle_type` are `[T, N]` because particles
+//! split and merge, with `particle_type` 0 = fine, 1 = coarse, -1 = an empty slot (zeros
+//! in every array). It has no checkpoint yet, so it cannot be resumed.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -17,6 +22,7 @@ use ndarray::{Array1, Array3};
 use ndarray_npy::{NpzReader, NpzWriter};
 use serde::{Deserialize, Serialize};
 
+use mrflow_sph::dual::DualState;
 use mrflow_sph::{Particles, Scene};
 
 /// Name of the metadata file.
@@ -56,6 +62,9 @@ pub struct Metadata {
     pub dx: f64,
     /// True once the run reached `t_end`.
     pub complete: bool,
+    /// Dual resolution: `N` is the node capacity; masses and types are per frame.
+    #[serde(default)]
+    pub multi_resolution: bool,
     /// The scene that made the dataset (after overrides).
     pub scene: Scene,
 }
@@ -68,6 +77,9 @@ pub struct DatasetWriter {
     pos64: Vec<f64>,
     times: Vec<f64>,
     mass: Vec<f64>,
+    /// Dual resolution: `[T * N]` masses and types of every frame.
+    frame_mass: Vec<f64>,
+    frame_type: Vec<i32>,
 }
 
 impl DatasetWriter {
@@ -88,6 +100,7 @@ impl DatasetWriter {
             connectivity_radius: scene.connectivity_radius(),
             dx: scene.dx,
             complete: false,
+            multi_resolution: false,
             scene: scene.clone(),
         };
         Ok(Self {
@@ -97,7 +110,42 @@ impl DatasetWriter {
             pos64: Vec::new(),
             times: Vec::new(),
             mass: mass.to_vec(),
+            frame_mass: Vec::new(),
+            frame_type: Vec::new(),
         })
+    }
+
+    /// A writer for a dual-resolution run of `scene` with `capacity` node slots.
+    pub fn create_dual(dir: &Path, scene: &Scene, capacity: usize) -> Result<Self> {
+        let mut w = Self::create(dir, scene, &vec![0.0; capacity])?;
+        w.meta.multi_resolution = true;
+        Ok(w)
+    }
+
+    /// Appends a frame of a dual-resolution run: each live particle in its node slot,
+    /// empty slots zero with type -1.
+    pub fn push_dual(&mut self, time: f64, state: &DualState) -> Result<()> {
+        let (n, d) = (self.meta.n_particles, self.meta.dim);
+        let base = self.times.len();
+        self.pos64.resize((base + 1) * n * d, 0.0);
+        self.velocities.resize((base + 1) * n * d, 0.0);
+        self.frame_mass.resize((base + 1) * n, 0.0);
+        self.frame_type.resize((base + 1) * n, -1);
+        let p = &state.particles;
+        for (i, &slot) in state.slot.iter().enumerate() {
+            let s = slot as usize;
+            if s >= n {
+                bail!("particle slot {s} outside the capacity {n}");
+            }
+            let (a, b) = ((base * n + s) * d, (base * n + s + 1) * d);
+            self.pos64[a..b].copy_from_slice(&p.positions[i * d..(i + 1) * d]);
+            self.velocities[a..b].copy_from_slice(&p.velocities[i * d..(i + 1) * d]);
+            self.frame_mass[base * n + s] = p.mass[i];
+            self.frame_type[base * n + s] = i32::from(state.coarse[i]);
+        }
+        self.times.push(time);
+        self.meta.n_frames = self.times.len();
+        Ok(())
     }
 
     /// Appends a frame.
@@ -137,8 +185,9 @@ impl DatasetWriter {
     }
 
     /// Writes `trajectory.npz`, then `checkpoint.npz` holding `state` (the state at the
-    /// last frame), then `metadata.json`; each atomically.
-    pub fn flush(&mut self, state: &Checkpoint, complete: bool) -> Result<()> {
+    /// last frame; `None` for a dual-resolution run), then `metadata.json`; each
+    /// atomically.
+    pub fn flush(&mut self, state: Option<&Checkpoint>, complete: bool) -> Result<()> {
         self.meta.complete = complete;
         let (t, n, d) = (self.times.len(), self.meta.n_particles, self.meta.dim);
         let pos = Array3::from_shape_vec((t, n, d), self.pos64.clone())?;
@@ -149,12 +198,25 @@ impl DatasetWriter {
             npz.add_array("positions", &pos)?;
             npz.add_array("velocities", &vel)?;
             npz.add_array("times", &Array1::from(self.times.clone()))?;
-            npz.add_array("mass", &Array1::from(self.mass.clone()))?;
-            npz.add_array("particle_type", &Array1::<i32>::zeros(n))?;
+            if self.meta.multi_resolution {
+                npz.add_array(
+                    "mass",
+                    &ndarray::Array2::from_shape_vec((t, n), self.frame_mass.clone())?,
+                )?;
+                npz.add_array(
+                    "particle_type",
+                    &ndarray::Array2::from_shape_vec((t, n), self.frame_type.clone())?,
+                )?;
+            } else {
+                npz.add_array("mass", &Array1::from(self.mass.clone()))?;
+                npz.add_array("particle_type", &Array1::<i32>::zeros(n))?;
+            }
             npz.finish()?;
             Ok(())
         })?;
-        state.write(&self.dir.join(CHECKPOINT))?;
+        if let Some(state) = state {
+            state.write(&self.dir.join(CHECKPOINT))?;
+        }
         let json = serde_json::to_vec_pretty(&self.meta)?;
         write_atomic(&self.dir.join(METADATA), |w| Ok(w.write_all(&json)?))?;
         Ok(())
@@ -170,6 +232,13 @@ impl DatasetWriter {
                 .with_context(|| format!("reading {}", meta_path.display()))?,
         )
         .with_context(|| format!("parsing {}", meta_path.display()))?;
+        if meta.multi_resolution {
+            bail!(
+                "{} is a dual-resolution run, which cannot be resumed yet; rerun it without \
+                 --resume",
+                meta_path.display()
+            );
+        }
         if meta.scene != *scene {
             bail!(
                 "{} was made by a different scene (name `{}`); resuming needs the same scene \
@@ -218,10 +287,44 @@ pub struct Trajectory {
     pub velocities: Vec<f64>,
     /// `[T]`.
     pub times: Vec<f64>,
-    /// `[N]`.
+    /// `[N]` (a dual-resolution run: the first frame's).
     pub mass: Vec<f64>,
+    /// Dual resolution: `[T, N]` masses and types (0 fine, 1 coarse, -1 empty slot).
+    pub per_frame: Option<(Vec<f64>, Vec<i32>)>,
     /// `(T, N, dim)`.
     pub shape: (usize, usize, usize),
+}
+
+impl Trajectory {
+    /// Frame `t`: its live particles.
+    pub fn frame(&self, t: usize) -> Particles {
+        let (_, n, d) = self.shape;
+        let pos = &self.positions[t * n * d..(t + 1) * n * d];
+        let vel = &self.velocities[t * n * d..(t + 1) * n * d];
+        match &self.per_frame {
+            None => Particles {
+                dim: d,
+                positions: pos.to_vec(),
+                velocities: vel.to_vec(),
+                mass: self.mass.clone(),
+            },
+            Some((mass, kind)) => {
+                let live: Vec<usize> = (0..n).filter(|&i| kind[t * n + i] >= 0).collect();
+                Particles {
+                    dim: d,
+                    positions: live
+                        .iter()
+                        .flat_map(|&i| pos[i * d..(i + 1) * d].to_vec())
+                        .collect(),
+                    velocities: live
+                        .iter()
+                        .flat_map(|&i| vel[i * d..(i + 1) * d].to_vec())
+                        .collect(),
+                    mass: live.iter().map(|&i| mass[t * n + i]).collect(),
+                }
+            }
+        }
+    }
 }
 
 /// Reads `trajectory.npz`.
@@ -231,8 +334,25 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
     let pos: Array3<f64> = npz.by_name("positions").with_context(ctx)?;
     let vel: Array3<f64> = npz.by_name("velocities").with_context(ctx)?;
     let times: Array1<f64> = npz.by_name("times").with_context(ctx)?;
-    let mass: Array1<f64> = npz.by_name("mass").with_context(ctx)?;
     let shape = pos.dim();
+    let (mass, per_frame) = match npz.by_name::<ndarray::OwnedRepr<f64>, ndarray::Ix1>("mass") {
+        Ok(m) => (m.to_vec(), None),
+        Err(_) => {
+            let m: ndarray::Array2<f64> = npz.by_name("mass").with_context(ctx)?;
+            let k: ndarray::Array2<i32> = npz.by_name("particle_type").with_context(ctx)?;
+            if m.dim() != (shape.0, shape.1) || k.dim() != m.dim() {
+                bail!(
+                    "{}: inconsistent per-frame mass or type shapes",
+                    path.display()
+                );
+            }
+            let first = m.row(0).to_vec();
+            (
+                first,
+                Some((m.into_iter().collect(), k.into_iter().collect())),
+            )
+        }
+    };
     if vel.dim() != shape || times.len() != shape.0 || mass.len() != shape.1 {
         bail!("{}: inconsistent array shapes", path.display());
     }
@@ -240,7 +360,8 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
         positions: pos.into_iter().collect(),
         velocities: vel.into_iter().collect(),
         times: times.to_vec(),
-        mass: mass.to_vec(),
+        mass,
+        per_frame,
         shape,
     })
 }

@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use mrflow_sph::Particles;
 use mrflow_sph::analytic::taylor_green_kinetic_energy;
 use mrflow_sph::scene::{BodyForce, InitialVelocity};
 
@@ -22,13 +21,8 @@ pub fn dataset_pictures(dir: &Path) -> Result<Vec<PathBuf>> {
     )
     .with_context(|| format!("parsing {}", meta_path.display()))?;
     let traj = read_trajectory(&dir.join(TRAJECTORY))?;
-    let (t_count, n, dim) = traj.shape;
-    let frame = |t: usize| Particles {
-        dim,
-        positions: traj.positions[t * n * dim..(t + 1) * n * dim].to_vec(),
-        velocities: traj.velocities[t * n * dim..(t + 1) * n * dim].to_vec(),
-        mass: traj.mass.clone(),
-    };
+    let (t_count, _, dim) = traj.shape;
+    let frame = |t: usize| traj.frame(t);
     let mut written = Vec::new();
     if t_count == 0 {
         return Ok(written);

@@ -11,6 +11,7 @@ use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
 
+use mrflow_sph::dual::DualSimulation;
 use mrflow_sph::{Scene, Simulation, SphError};
 
 use crate::dataset::{Checkpoint, DatasetWriter};
@@ -100,7 +101,7 @@ pub fn run_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
         let p = sim.particles()?;
         let mut writer = DatasetWriter::create(opts.out, scene, &p.mass)?;
         writer.push(0.0, &p);
-        writer.flush(&checkpoint(&sim, writer.n_frames())?, false)?;
+        writer.flush(Some(&checkpoint(&sim, writer.n_frames())?), false)?;
         (sim, writer)
     };
     let n = sim.particles()?.len();
@@ -123,7 +124,7 @@ pub fn run_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
             Ok(_) => {}
             Err(e) => {
                 if unflushed {
-                    writer.flush(&last_checkpoint(&writer, &sim)?, false)?;
+                    writer.flush(Some(&last_checkpoint(&writer, &sim)?), false)?;
                 }
                 bar.abandon();
                 return Err(e).with_context(|| {
@@ -140,7 +141,7 @@ pub fn run_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
             writer.push(sim.time, &sim.particles()?);
             unflushed = true;
             if last_flush.elapsed() >= opts.flush_interval {
-                writer.flush(&checkpoint(&sim, writer.n_frames())?, false)?;
+                writer.flush(Some(&checkpoint(&sim, writer.n_frames())?), false)?;
                 last_flush = Instant::now();
                 unflushed = false;
             }
@@ -161,7 +162,7 @@ pub fn run_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
         } else {
             last_checkpoint(&writer, &sim)?
         };
-        writer.flush(&ckpt, complete)?;
+        writer.flush(Some(&ckpt), complete)?;
     }
     bar.finish_and_clear();
     let wall = start.elapsed();
@@ -221,4 +222,109 @@ fn progress_bar(sim: &Simulation, show: bool) -> ProgressBar {
     );
     bar.set_position(progress_position(sim));
     bar
+}
+
+/// Simulates a dual-resolution `scene` (one with `multi_resolution`) and writes its
+/// dataset of node slots (see [`crate::dataset`]): progress, Ctrl-C and a step limit stop
+/// it cleanly with the frames so far; it cannot be resumed yet.
+pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
+    if opts.resume {
+        anyhow::bail!(
+            "scene `{}` is dual-resolution: resuming such runs is not supported yet; rerun \
+             without --resume",
+            scene.name
+        );
+    }
+    let mut sim = DualSimulation::new(scene, opts.device)?;
+    let capacity = sim.capacity().nodes;
+    let mut writer = DatasetWriter::create_dual(opts.out, scene, capacity)?;
+    writer.push_dual(0.0, &sim.state())?;
+    writer.flush(None, false)?;
+    info!(
+        particles = sim.len(),
+        capacity,
+        scene = %scene.name,
+        "simulating (dual resolution, fused f64)"
+    );
+    let bar = if opts.progress {
+        let bar = ProgressBar::new(1000);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:40}] {pos}/{len} permille of t_end eta {eta} {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    let start = Instant::now();
+    let mut last_flush = Instant::now();
+    let mut particle_steps = 0.0;
+    let outcome = loop {
+        if sim.finished() {
+            break Outcome::Complete;
+        }
+        if opts.interrupt.load(Ordering::SeqCst) || opts.max_steps.is_some_and(|m| sim.step >= m) {
+            break Outcome::Interrupted;
+        }
+        particle_steps += sim.len() as f64;
+        if let Err(e) = sim.advance() {
+            writer.flush(None, false)?;
+            bar.abandon();
+            return Err(e).with_context(|| {
+                format!(
+                    "simulation stopped; {} frames up to t = {:.4} are in {}",
+                    writer.n_frames(),
+                    writer.times().last().copied().unwrap_or(0.0),
+                    opts.out.display()
+                )
+            });
+        }
+        if sim.step % scene.output.every == 0 || sim.finished() {
+            writer.push_dual(sim.time, &sim.state())?;
+            if last_flush.elapsed() >= opts.flush_interval {
+                writer.flush(None, false)?;
+                last_flush = Instant::now();
+            }
+        }
+        bar.set_position((1000.0 * sim.time / scene.t_end) as u64);
+        if sim.step % 50 == 0 {
+            let t = sim.totals;
+            bar.set_message(format!(
+                "t = {:.4}  {} particles  {} splits  {} merges",
+                sim.time,
+                sim.len(),
+                t.splits,
+                t.merges
+            ));
+        }
+    };
+    writer.flush(None, outcome == Outcome::Complete)?;
+    bar.finish_and_clear();
+    let t = sim.totals;
+    info!(
+        splits = t.splits,
+        merges = t.merges,
+        kinetic_energy_removed = t.kinetic_energy_lost,
+        worst_pass_mass_change = t.max_mass_error,
+        worst_pass_momentum_change = t.max_momentum_error,
+        "split/merge passes"
+    );
+    if outcome == Outcome::Interrupted {
+        warn!(
+            step = sim.step,
+            "interrupted; the frames so far are written"
+        );
+    }
+    let wall = start.elapsed();
+    Ok(RunSummary {
+        outcome,
+        steps: sim.step,
+        frames: writer.n_frames(),
+        wall,
+        particle_steps_per_second: particle_steps / wall.as_secs_f64().max(1e-9),
+        engine: "dual resolution, fused f64 on the host".into(),
+        dir: opts.out.to_path_buf(),
+    })
 }

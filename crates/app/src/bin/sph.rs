@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 
 use mrflow_app::device::DeviceArg;
-use mrflow_app::simulate::{Outcome, RunOptions, run_scene};
+use mrflow_app::simulate::{Outcome, RunOptions, run_dual_scene, run_scene};
 use mrflow_sph::Scene;
 
 /// Simulate an SPH scene and write its trajectory dataset and pictures.
@@ -50,16 +50,19 @@ fn main() -> Result<()> {
     let flag = interrupt.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
         .context("installing the Ctrl-C handler")?;
-    let summary = run_scene(
-        &scene,
-        &RunOptions {
-            resume: args.resume,
-            interrupt,
-            progress: !args.quiet,
-            max_steps: args.max_steps,
-            ..RunOptions::new(&args.out, &device)
-        },
-    )?;
+    let opts = RunOptions {
+        resume: args.resume,
+        interrupt,
+        progress: !args.quiet,
+        max_steps: args.max_steps,
+        ..RunOptions::new(&args.out, &device)
+    };
+    let dual = scene.multi_resolution.is_some();
+    let summary = if dual {
+        run_dual_scene(&scene, &opts)?
+    } else {
+        run_scene(&scene, &opts)?
+    };
     tracing::info!(
         steps = summary.steps,
         frames = summary.frames,
@@ -68,6 +71,15 @@ fn main() -> Result<()> {
         engine = %summary.engine,
         "done"
     );
+    if summary.outcome == Outcome::Interrupted && dual {
+        eprintln!(
+            "interrupted after {} steps; the frames so far are in {} (dual-resolution runs \
+             cannot be resumed yet)",
+            summary.steps,
+            args.out.display()
+        );
+        std::process::exit(130);
+    }
     if summary.outcome == Outcome::Interrupted {
         eprintln!(
             "interrupted after {} steps; continue with: sph {} --out {} --resume",
