@@ -131,10 +131,37 @@ fn a_dual_resolution_run_writes_node_slots_with_per_frame_mass_and_type() {
     assert_ne!(kind[..n], kind[(t - 1) * n..]);
     let pictures = dataset_pictures(&dir).unwrap();
     assert!(pictures.iter().all(|p| common::is_png(p)), "{pictures:?}");
-    // resuming is refused with a clear message, and nothing is lost
-    let mut opts = RunOptions::new(&dir, &dev);
+    // stopped after some steps and resumed (twice), the dataset is bit for bit the same
+    let split = common::temp_dir("dual-dataset-resumed");
+    let mut opts = RunOptions::new(&split, &dev);
+    opts.max_steps = Some(350);
+    assert_eq!(
+        run_dual_scene(&scene, &opts).unwrap().outcome,
+        Outcome::Interrupted
+    );
     opts.resume = true;
-    let e = run_dual_scene(&scene, &opts).unwrap_err().to_string();
-    assert!(e.contains("dual-resolution") && e.contains("resum"), "{e}");
-    assert_eq!(read_trajectory(&dir.join(TRAJECTORY)).unwrap().shape.0, t);
+    assert_eq!(
+        run_dual_scene(&scene, &opts).unwrap().outcome,
+        Outcome::Interrupted
+    );
+    opts.max_steps = None;
+    assert_eq!(
+        run_dual_scene(&scene, &opts).unwrap().outcome,
+        Outcome::Complete
+    );
+    let again = read_trajectory(&split.join(TRAJECTORY)).unwrap();
+    assert_eq!(again.shape, traj.shape);
+    assert_eq!(again.times, traj.times);
+    assert_eq!(again.positions, traj.positions);
+    assert_eq!(again.velocities, traj.velocities);
+    assert_eq!(again.per_frame, traj.per_frame);
+    // a single-resolution resume of it is refused, naming the file
+    let e = mrflow_app::dataset::DatasetWriter::resume(&split, &scene)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("metadata.json") && e.contains("dual-resolution"),
+        "{e}"
+    );
 }

@@ -253,6 +253,36 @@ fn odd_regions_run_or_fail_clearly() {
 }
 
 #[test]
+fn a_restored_snapshot_continues_bit_for_bit() {
+    // automatic dt, a pass every step, splits and merges on both sides of the snapshot
+    let scene = common::scene("rpf2d_cross", &["dx=0.025"]);
+    let dev = common::cpu();
+    let mut straight = DualSimulation::new(&scene, &dev).unwrap();
+    let mut first = DualSimulation::new(&scene, &dev).unwrap();
+    for _ in 0..900 {
+        straight.advance().unwrap();
+        first.advance().unwrap();
+    }
+    let snap = first.snapshot();
+    let mut second = DualSimulation::restore(&scene, &snap, &dev).unwrap();
+    assert_eq!(second.state(), first.state());
+    for _ in 0..900 {
+        straight.advance().unwrap();
+        second.advance().unwrap();
+    }
+    assert!(
+        straight.totals.splits > snap.totals.splits && straight.totals.merges > snap.totals.merges
+    );
+    assert_eq!(second.state(), straight.state());
+    assert_eq!((second.step, second.time), (straight.step, straight.time));
+    assert_eq!(second.totals, straight.totals);
+    // a snapshot of another capacity is refused
+    let mut bad = snap.clone();
+    bad.kind.pop();
+    assert!(DualSimulation::restore(&scene, &bad, &dev).is_err());
+}
+
+#[test]
 fn the_single_resolution_solver_refuses_a_dual_scene() {
     let scene = common::scene("rpf2d_mr", &[]);
     let e = Simulation::new(&scene, &common::cpu())

@@ -11,7 +11,8 @@
 //! A dual-resolution run (`multi_resolution: true` in the metadata) writes its node slots:
 //! `N` is the node capacity, `mass` and `particle_type` are `[T, N]` because particles
 //! split and merge, with `particle_type` 0 = fine, 1 = coarse, -1 = an empty slot (zeros
-//! in every array). It has no checkpoint yet, so it cannot be resumed.
+//! in every array). Its `checkpoint.npz` holds the node slots with their densities and
+//! the pass counters.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -22,7 +23,7 @@ use ndarray::{Array1, Array3};
 use ndarray_npy::{NpzReader, NpzWriter};
 use serde::{Deserialize, Serialize};
 
-use mrflow_sph::dual::DualState;
+use mrflow_sph::dual::{DualSnapshot, DualState};
 use mrflow_sph::{Particles, Scene};
 
 /// Name of the metadata file.
@@ -184,10 +185,35 @@ impl DatasetWriter {
         })
     }
 
+    /// [`DatasetWriter::flush`] for a dual-resolution run: `state` is the snapshot at the
+    /// last frame, the `frames`-th.
+    pub fn flush_dual(
+        &mut self,
+        state: &DualSnapshot,
+        frames: usize,
+        complete: bool,
+    ) -> Result<()> {
+        self.write_frames(complete)?;
+        write_dual_checkpoint(&self.dir.join(CHECKPOINT), state, frames)?;
+        self.write_metadata()
+    }
+
     /// Writes `trajectory.npz`, then `checkpoint.npz` holding `state` (the state at the
-    /// last frame; `None` for a dual-resolution run), then `metadata.json`; each
-    /// atomically.
+    /// last frame), then `metadata.json`; each atomically.
     pub fn flush(&mut self, state: Option<&Checkpoint>, complete: bool) -> Result<()> {
+        self.write_frames(complete)?;
+        if let Some(state) = state {
+            state.write(&self.dir.join(CHECKPOINT))?;
+        }
+        self.write_metadata()
+    }
+
+    fn write_metadata(&self) -> Result<()> {
+        let json = serde_json::to_vec_pretty(&self.meta)?;
+        write_atomic(&self.dir.join(METADATA), |w| Ok(w.write_all(&json)?))
+    }
+
+    fn write_frames(&mut self, complete: bool) -> Result<()> {
         self.meta.complete = complete;
         let (t, n, d) = (self.times.len(), self.meta.n_particles, self.meta.dim);
         let pos = Array3::from_shape_vec((t, n, d), self.pos64.clone())?;
@@ -213,38 +239,56 @@ impl DatasetWriter {
             }
             npz.finish()?;
             Ok(())
-        })?;
-        if let Some(state) = state {
-            state.write(&self.dir.join(CHECKPOINT))?;
+        })
+    }
+
+    /// Reopens a dual-resolution dataset to continue it (see [`DatasetWriter::resume`]):
+    /// returns the writer, the snapshot at its last checkpointed frame and that frame's
+    /// count.
+    pub fn resume_dual(dir: &Path, scene: &Scene) -> Result<(Self, DualSnapshot, usize)> {
+        let meta = read_metadata(dir, scene)?;
+        let meta_path = dir.join(METADATA);
+        if !meta.multi_resolution {
+            bail!("{} is not a dual-resolution run", meta_path.display());
         }
-        let json = serde_json::to_vec_pretty(&self.meta)?;
-        write_atomic(&self.dir.join(METADATA), |w| Ok(w.write_all(&json)?))?;
-        Ok(())
+        let (snap, keep) = read_dual_checkpoint(&dir.join(CHECKPOINT))?;
+        let traj = read_trajectory(&dir.join(TRAJECTORY))?;
+        let n = meta.n_particles;
+        let (per_mass, per_type) = traj.per_frame.with_context(|| {
+            format!("{} has no per-frame masses", dir.join(TRAJECTORY).display())
+        })?;
+        if traj.shape.1 != n || snap.kind.len() != n || traj.times.len() < keep {
+            bail!(
+                "{} ({} slots, {} frames) does not fit {} ({} slots) and its checkpoint ({} slots, {keep} frames)",
+                dir.join(TRAJECTORY).display(),
+                traj.shape.1,
+                traj.times.len(),
+                meta_path.display(),
+                n,
+                snap.kind.len()
+            );
+        }
+        let per = n * meta.dim;
+        let mut w = Self::create_dual(dir, scene, n)?;
+        w.pos64 = traj.positions[..keep * per].to_vec();
+        w.velocities = traj.velocities[..keep * per].to_vec();
+        w.times = traj.times[..keep].to_vec();
+        w.frame_mass = per_mass[..keep * n].to_vec();
+        w.frame_type = per_type[..keep * n].to_vec();
+        w.meta.n_frames = keep;
+        Ok((w, snap, keep))
     }
 
     /// Reopens a dataset to continue it: reads its frames (dropping any written after the
     /// checkpoint) and returns the writer and the checkpoint. The scene must be the one
     /// that made the dataset.
     pub fn resume(dir: &Path, scene: &Scene) -> Result<(Self, Checkpoint)> {
+        let meta = read_metadata(dir, scene)?;
         let meta_path = dir.join(METADATA);
-        let meta: Metadata = serde_json::from_slice(
-            &std::fs::read(&meta_path)
-                .with_context(|| format!("reading {}", meta_path.display()))?,
-        )
-        .with_context(|| format!("parsing {}", meta_path.display()))?;
         if meta.multi_resolution {
             bail!(
-                "{} is a dual-resolution run, which cannot be resumed yet; rerun it without \
-                 --resume",
+                "{} is a dual-resolution run: resume it as one (the sph binary does)",
                 meta_path.display()
-            );
-        }
-        if meta.scene != *scene {
-            bail!(
-                "{} was made by a different scene (name `{}`); resuming needs the same scene \
-                 and overrides",
-                meta_path.display(),
-                meta.scene.name
             );
         }
         let ckpt = Checkpoint::read(&dir.join(CHECKPOINT))?;
@@ -276,6 +320,112 @@ impl DatasetWriter {
         w.meta.n_frames = keep;
         Ok((w, ckpt))
     }
+}
+
+/// Reads `metadata.json` of `dir` and checks that `scene` made it.
+fn read_metadata(dir: &Path, scene: &Scene) -> Result<Metadata> {
+    let meta_path = dir.join(METADATA);
+    let meta: Metadata = serde_json::from_slice(
+        &std::fs::read(&meta_path).with_context(|| format!("reading {}", meta_path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", meta_path.display()))?;
+    if meta.scene != *scene {
+        bail!(
+            "{} was made by a different scene (name `{}`); resuming needs the same scene \
+             and overrides",
+            meta_path.display(),
+            meta.scene.name
+        );
+    }
+    Ok(meta)
+}
+
+/// Writes a dual-resolution snapshot taken at the `frames`-th frame, atomically.
+pub fn write_dual_checkpoint(path: &Path, s: &DualSnapshot, frames: usize) -> Result<()> {
+    let c = s.kind.len();
+    let dim = s.positions.len() / c.max(1);
+    let t = &s.totals;
+    write_atomic(path, |w| {
+        let mut npz = NpzWriter::new(w);
+        npz.add_array(
+            "positions",
+            &ndarray::Array2::from_shape_vec((c, dim), s.positions.clone())?,
+        )?;
+        npz.add_array(
+            "velocities",
+            &ndarray::Array2::from_shape_vec((c, dim), s.velocities.clone())?,
+        )?;
+        npz.add_array("mass", &Array1::from(s.mass.clone()))?;
+        npz.add_array("density", &Array1::from(s.density.clone()))?;
+        npz.add_array("kind", &Array1::from(s.kind.clone()))?;
+        npz.add_array(
+            "counters",
+            &Array1::from(vec![
+                s.step,
+                frames as u64,
+                t.passes,
+                t.merges,
+                t.splits,
+                t.deferred,
+            ]),
+        )?;
+        npz.add_array(
+            "reals",
+            &Array1::from(vec![
+                s.time,
+                s.last.0,
+                s.last.1,
+                t.kinetic_energy_lost,
+                t.max_mass_error,
+                t.max_momentum_error,
+            ]),
+        )?;
+        npz.finish()?;
+        Ok(())
+    })
+}
+
+/// Reads a dual-resolution checkpoint: the snapshot and its frame count.
+pub fn read_dual_checkpoint(path: &Path) -> Result<(DualSnapshot, usize)> {
+    let ctx = || format!("reading checkpoint {}", path.display());
+    let mut npz = NpzReader::new(File::open(path).with_context(ctx)?).with_context(ctx)?;
+    let pos: ndarray::Array2<f64> = npz.by_name("positions").with_context(ctx)?;
+    let vel: ndarray::Array2<f64> = npz.by_name("velocities").with_context(ctx)?;
+    let mass: Array1<f64> = npz.by_name("mass").with_context(ctx)?;
+    let density: Array1<f64> = npz.by_name("density").with_context(ctx)?;
+    let kind: Array1<i32> = npz.by_name("kind").with_context(ctx)?;
+    let counters: Array1<u64> = npz.by_name("counters").with_context(ctx)?;
+    let reals: Array1<f64> = npz.by_name("reals").with_context(ctx)?;
+    let c = kind.len();
+    if pos.dim().0 != c
+        || vel.dim() != pos.dim()
+        || mass.len() != c
+        || density.len() != c
+        || counters.len() != 6
+        || reals.len() != 6
+    {
+        bail!("{}: inconsistent array shapes", path.display());
+    }
+    let snap = DualSnapshot {
+        positions: pos.into_iter().collect(),
+        velocities: vel.into_iter().collect(),
+        mass: mass.to_vec(),
+        density: density.to_vec(),
+        kind: kind.to_vec(),
+        step: counters[0],
+        time: reals[0],
+        last: (reals[1], reals[2]),
+        totals: mrflow_sph::dual::PassTotals {
+            passes: counters[2],
+            merges: counters[3],
+            splits: counters[4],
+            deferred: counters[5],
+            kinetic_energy_lost: reals[3],
+            max_mass_error: reals[4],
+            max_momentum_error: reals[5],
+        },
+    };
+    Ok((snap, counters[1] as usize))
 }
 
 /// The arrays of a trajectory archive, flattened.

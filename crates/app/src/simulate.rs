@@ -226,20 +226,23 @@ fn progress_bar(sim: &Simulation, show: bool) -> ProgressBar {
 
 /// Simulates a dual-resolution `scene` (one with `multi_resolution`) and writes its
 /// dataset of node slots (see [`crate::dataset`]): progress, Ctrl-C and a step limit stop
-/// it cleanly with the frames so far; it cannot be resumed yet.
+/// it cleanly with the frames so far, and `resume` continues it from its last frame, bit
+/// for bit as if it had not stopped.
 pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
-    if opts.resume {
-        anyhow::bail!(
-            "scene `{}` is dual-resolution: resuming such runs is not supported yet; rerun \
-             without --resume",
-            scene.name
-        );
-    }
-    let mut sim = DualSimulation::new(scene, opts.device)?;
+    let (mut sim, mut writer, mut snap) = if opts.resume {
+        let (writer, snap, frames) = DatasetWriter::resume_dual(opts.out, scene)?;
+        info!(step = snap.step, time = snap.time, frames, "resuming");
+        let sim = DualSimulation::restore(scene, &snap, opts.device)?;
+        (sim, writer, snap)
+    } else {
+        let sim = DualSimulation::new(scene, opts.device)?;
+        let mut writer = DatasetWriter::create_dual(opts.out, scene, sim.capacity().nodes)?;
+        writer.push_dual(0.0, &sim.state())?;
+        let snap = sim.snapshot();
+        writer.flush_dual(&snap, writer.n_frames(), false)?;
+        (sim, writer, snap)
+    };
     let capacity = sim.capacity().nodes;
-    let mut writer = DatasetWriter::create_dual(opts.out, scene, capacity)?;
-    writer.push_dual(0.0, &sim.state())?;
-    writer.flush(None, false)?;
     info!(
         particles = sim.len(),
         capacity,
@@ -259,18 +262,23 @@ pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
         ProgressBar::hidden()
     };
     let start = Instant::now();
+    let start_step = sim.step;
     let mut last_flush = Instant::now();
     let mut particle_steps = 0.0;
+    // frames in the writer that `snap` (the state at the last frame) belongs to
+    let mut snap_frames = writer.n_frames();
     let outcome = loop {
         if sim.finished() {
             break Outcome::Complete;
         }
-        if opts.interrupt.load(Ordering::SeqCst) || opts.max_steps.is_some_and(|m| sim.step >= m) {
+        if opts.interrupt.load(Ordering::SeqCst)
+            || opts.max_steps.is_some_and(|m| sim.step - start_step >= m)
+        {
             break Outcome::Interrupted;
         }
         particle_steps += sim.len() as f64;
         if let Err(e) = sim.advance() {
-            writer.flush(None, false)?;
+            writer.flush_dual(&snap, snap_frames, false)?;
             bar.abandon();
             return Err(e).with_context(|| {
                 format!(
@@ -283,8 +291,10 @@ pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
         }
         if sim.step % scene.output.every == 0 || sim.finished() {
             writer.push_dual(sim.time, &sim.state())?;
+            snap = sim.snapshot();
+            snap_frames = writer.n_frames();
             if last_flush.elapsed() >= opts.flush_interval {
-                writer.flush(None, false)?;
+                writer.flush_dual(&snap, snap_frames, false)?;
                 last_flush = Instant::now();
             }
         }
@@ -300,7 +310,7 @@ pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
             ));
         }
     };
-    writer.flush(None, outcome == Outcome::Complete)?;
+    writer.flush_dual(&snap, snap_frames, outcome == Outcome::Complete)?;
     bar.finish_and_clear();
     let t = sim.totals;
     info!(
@@ -312,10 +322,7 @@ pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
         "split/merge passes"
     );
     if outcome == Outcome::Interrupted {
-        warn!(
-            step = sim.step,
-            "interrupted; the frames so far are written"
-        );
+        warn!(step = sim.step, "interrupted; continue with --resume");
     }
     let wall = start.elapsed();
     Ok(RunSummary {

@@ -95,6 +95,31 @@ pub struct DualSimulation {
     last: StepStats,
 }
 
+/// Everything a dual-resolution run needs to continue bit for bit: the node slots and the
+/// counters. Slot arrays have the node capacity's length; empty slots have kind -1 and
+/// zeros elsewhere.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DualSnapshot {
+    /// `[capacity * dim]` positions.
+    pub positions: Vec<f64>,
+    /// `[capacity * dim]` velocities.
+    pub velocities: Vec<f64>,
+    /// `[capacity]` masses.
+    pub mass: Vec<f64>,
+    /// `[capacity]` densities of the last evaluation (the `V_j` of eq. 11).
+    pub density: Vec<f64>,
+    /// `[capacity]` 0 fine, 1 coarse, -1 empty.
+    pub kind: Vec<i32>,
+    /// Steps taken.
+    pub step: u64,
+    /// Simulated time.
+    pub time: f64,
+    /// Largest speed and acceleration of the last step (they set the next automatic dt).
+    pub last: (f64, f64),
+    /// Pass counters.
+    pub totals: PassTotals,
+}
+
 /// The state a dual-resolution run exposes: the live particles and their resolution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DualState {
@@ -261,6 +286,94 @@ impl DualSimulation {
             ..Default::default()
         };
         sim.acc = acc;
+        Ok(sim)
+    }
+
+    /// The state to continue from (see [`DualSimulation::restore`]).
+    pub fn snapshot(&self) -> DualSnapshot {
+        let dim = self.scene.dim();
+        let c = self.capacity.nodes;
+        let mut out = DualSnapshot {
+            positions: vec![0.0; c * dim],
+            velocities: vec![0.0; c * dim],
+            mass: vec![0.0; c],
+            density: vec![0.0; c],
+            kind: vec![-1; c],
+            step: self.step,
+            time: self.time,
+            last: (self.last.max_speed, self.last.max_accel),
+            totals: self.totals,
+        };
+        for (i, &s) in self.slot.iter().enumerate() {
+            let s = s as usize;
+            out.positions[s * dim..(s + 1) * dim]
+                .copy_from_slice(&self.pos[i * dim..(i + 1) * dim]);
+            out.velocities[s * dim..(s + 1) * dim]
+                .copy_from_slice(&self.vel[i * dim..(i + 1) * dim]);
+            out.mass[s] = self.mass[i];
+            out.density[s] = self.rho[i];
+            out.kind[s] = i32::from(self.coarse[i]);
+        }
+        out
+    }
+
+    /// Continues `scene` from `snap`; the run then goes on exactly as if it had not
+    /// stopped (tested). Fails when the snapshot does not fit the scene.
+    pub fn restore(scene: &Scene, snap: &DualSnapshot, device: &Device) -> Result<Self, SphError> {
+        let mut sim = Self::new(scene, device)?;
+        let dim = scene.dim();
+        let c = sim.capacity.nodes;
+        if snap.kind.len() != c
+            || snap.mass.len() != c
+            || snap.density.len() != c
+            || snap.positions.len() != c * dim
+            || snap.velocities.len() != c * dim
+        {
+            return Err(SphError::StateShape {
+                expected_dim: dim,
+                dim,
+                particles: snap.kind.len(),
+                positions: snap.positions.len(),
+                velocities: snap.velocities.len(),
+            });
+        }
+        sim.slot.clear();
+        sim.pos.clear();
+        sim.vel.clear();
+        sim.mass.clear();
+        sim.rho.clear();
+        sim.coarse.clear();
+        for s in 0..c {
+            if snap.kind[s] < 0 {
+                continue;
+            }
+            sim.slot.push(s as u32);
+            sim.pos
+                .extend_from_slice(&snap.positions[s * dim..(s + 1) * dim]);
+            sim.vel
+                .extend_from_slice(&snap.velocities[s * dim..(s + 1) * dim]);
+            sim.mass.push(snap.mass[s]);
+            sim.rho.push(snap.density[s]);
+            sim.coarse.push(snap.kind[s] == 1);
+        }
+        if let Some((i, quantity)) = first_non_finite(&sim.pos, &sim.vel, dim) {
+            return Err(SphError::NonFinite {
+                step: snap.step,
+                time: snap.time,
+                particle: sim.slot[i] as usize,
+                quantity,
+            });
+        }
+        sim.step = snap.step;
+        sim.time = snap.time;
+        sim.totals = snap.totals;
+        sim.last = StepStats {
+            max_speed: snap.last.0,
+            max_accel: snap.last.1,
+            ..Default::default()
+        };
+        sim.acc = vec![0.0; sim.pos.len()];
+        sim.update_neighbors(0.0, true)?;
         Ok(sim)
     }
 

@@ -57,8 +57,7 @@ fn main() -> Result<()> {
         max_steps: args.max_steps,
         ..RunOptions::new(&args.out, &device)
     };
-    let dual = scene.multi_resolution.is_some();
-    let summary = if dual {
+    let summary = if scene.multi_resolution.is_some() {
         run_dual_scene(&scene, &opts)?
     } else {
         run_scene(&scene, &opts)?
@@ -71,15 +70,6 @@ fn main() -> Result<()> {
         engine = %summary.engine,
         "done"
     );
-    if summary.outcome == Outcome::Interrupted && dual {
-        eprintln!(
-            "interrupted after {} steps; the frames so far are in {} (dual-resolution runs \
-             cannot be resumed yet)",
-            summary.steps,
-            args.out.display()
-        );
-        std::process::exit(130);
-    }
     if summary.outcome == Outcome::Interrupted {
         eprintln!(
             "interrupted after {} steps; continue with: sph {} --out {} --resume",
