@@ -283,6 +283,56 @@ fn a_restored_snapshot_continues_bit_for_bit() {
 }
 
 #[test]
+fn three_dimensional_passes_split_into_eight_and_conserve() {
+    // a periodic cube, fluid at rest under no force, and a fine sphere drifting through it:
+    // the interface sweeps over particles, which split into eight and merge in eights
+    let yaml = r#"
+name: cube_mr
+box: [0.6, 0.6, 0.6]
+periodic: [true, true, true]
+dx: 0.05
+fluid: {density: 1.0, viscosity: 0.1, sound_speed: 10.0, background_pressure: 5.0}
+multi_resolution:
+  fine_region:
+    - {kind: sphere, centre: [0.3, 0.3, 0.3], radius: 0.17, velocity: [1.0, 0.0, 0.0]}
+t_end: 0.5
+output: {every: 10}
+"#;
+    // 0.6 is too small for coarse particles (reach 6 h_f + skin = 0.315): a clear error
+    let e = Scene::from_yaml(yaml, std::path::Path::new("cube_mr.yaml"), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cube_mr.yaml") && e.contains("reach"), "{e}");
+    let big = ["box=[0.8, 0.8, 0.8]".to_string(), "multi_resolution.fine_region=[{kind: sphere, centre: [0.4, 0.4, 0.4], radius: 0.17, velocity: [1.0, 0.0, 0.0]}]".to_string()];
+    let scene = Scene::from_yaml(yaml, std::path::Path::new("cube_mr.yaml"), &big).unwrap();
+    let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
+    let s = sim.state();
+    let fine = s.coarse.iter().filter(|&&c| !c).count();
+    assert!(fine > 0 && fine % 8 == 0, "{fine} fine particles");
+    let m0 = total_mass(&sim);
+    let count = |sim: &DualSimulation| -> usize {
+        sim.state()
+            .coarse
+            .iter()
+            .map(|&c| if c { 8 } else { 1 })
+            .sum()
+    };
+    let n0 = count(&sim);
+    while !sim.finished() {
+        sim.advance().unwrap();
+        assert_eq!(count(&sim), n0, "step {}", sim.step);
+    }
+    let t = sim.totals;
+    eprintln!("3D drifting sphere: {t:?}");
+    assert!(t.splits > 5 && t.merges > 10, "{t:?}");
+    assert!(
+        t.max_mass_error < 1e-14 && t.max_momentum_error < 1e-13,
+        "{t:?}"
+    );
+    assert!((total_mass(&sim) - m0).abs() < 1e-13 * m0);
+}
+
+#[test]
 fn the_single_resolution_solver_refuses_a_dual_scene() {
     let scene = common::scene("rpf2d_mr", &[]);
     let e = Simulation::new(&scene, &common::cpu())

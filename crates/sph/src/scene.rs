@@ -494,14 +494,21 @@ impl Scene {
                     format!("is larger than box[{k}] = {l}"),
                 ));
             }
-            let reach = (crate::kernel::quintic::SUPPORT + self.neighbor_skin) * self.h();
+            // coarse particles of a dual-resolution scene have twice the smoothing length
+            let h_max = if self.multi_resolution.is_some() {
+                2.0 * self.h()
+            } else {
+                self.h()
+            };
+            let reach = crate::kernel::quintic::SUPPORT * h_max + self.neighbor_skin * self.h();
             if self.periodic[k] && 2.0 * reach > l {
                 return Err(bad(
                     "dx",
                     self.dx.to_string(),
                     format!(
-                        "the kernel reach {reach} (3h + skin) exceeds half of the periodic \
-                         box[{k}] = {l}: use a smaller dx or a larger box"
+                        "the kernel reach {reach} (3h + skin, h of the coarsest particles) \
+                         exceeds half of the periodic box[{k}] = {l}: use a smaller dx or a \
+                         larger box"
                     ),
                 ));
             }
