@@ -81,6 +81,34 @@ fn crossing_interface_splits_and_merges_and_conserves_mass_and_momentum() {
 }
 
 #[test]
+fn the_transport_velocity_keeps_the_crossing_flow_on_the_analytic_profile() {
+    // particles that split and merge disorder the flow and it sags like a too-viscous
+    // one; the transport velocity of the scene file keeps them ordered
+    let dev = common::cpu();
+    let mut errors = Vec::new();
+    for tv in [
+        "transport_velocity=null",
+        "transport_velocity.time_scale=0.5",
+    ] {
+        let scene = common::scene("rpf2d_cross", &["dx=0.025", tv]);
+        let mut sim = DualSimulation::new(&scene, &dev).unwrap();
+        while sim.time < 2.0 {
+            sim.advance().unwrap();
+        }
+        let prof = rpf_profile(&sim.state().particles, &scene, sim.time, 40).unwrap();
+        eprintln!(
+            "crossing scene, dx = 0.025, t = 2, {tv}: {:.2}%",
+            100.0 * prof.rel_l2
+        );
+        errors.push(prof.rel_l2);
+    }
+    assert!(
+        errors[1] < 0.5 * errors[0] && errors[1] < 0.02,
+        "{errors:?}"
+    );
+}
+
+#[test]
 fn bands_along_the_flow_never_split_or_merge() {
     let scene = common::scene("rpf2d_mr", &["dx=0.025"]);
     let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
@@ -189,7 +217,12 @@ fn all_fine_and_all_coarse_match_single_resolution_runs() {
     assert!(diff < 2e-3, "{diff}");
     let all_coarse = common::scene(
         "rpf2d_mr",
-        &["dx=0.025", "dt=0.0005", "multi_resolution.fine_region=[]"],
+        &[
+            "dx=0.025",
+            "dt=0.0005",
+            "transport_velocity=null",
+            "multi_resolution.fine_region=[]",
+        ],
     );
     let (diff, n_dual, n_single) = compare_single(&all_coarse, 0.05, 0.5);
     eprintln!("all coarse: {n_dual} vs {n_single} particles, profile differs by {diff:.2e}");
@@ -371,7 +404,6 @@ fn dual_resolution_scene_errors_name_the_key() {
             "fine_region",
         ),
         ("multi_resolution.capacity=0", "multi_resolution.capacity"),
-        ("transport_velocity={}", "multi_resolution"),
     ] {
         let e = Scene::load(&path, &[ov.to_string()])
             .unwrap_err()

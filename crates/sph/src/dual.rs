@@ -278,14 +278,19 @@ impl DualSimulation {
         sim.neighbors.reference = sim.pos.clone();
         // V_j of the first evaluation from plain summation density (eq. 10)
         sim.rho = sim.summation_density();
-        let (rho, acc) = sim.evaluate(&sim.pos, &sim.vel, &sim.rho);
-        sim.rho = rho;
+        let e = sim.evaluate(&sim.pos, &sim.vel, &sim.rho);
         sim.last = StepStats {
             max_speed: max_norm(&sim.vel, dim),
-            max_accel: max_norm(&acc, dim),
+            max_accel: max_norm(&e.acc, dim),
+            max_shift: if e.shift.is_empty() {
+                0.0
+            } else {
+                max_norm(&e.shift, dim)
+            },
             ..Default::default()
         };
-        sim.acc = acc;
+        sim.rho = e.rho;
+        sim.acc = e.acc;
         Ok(sim)
     }
 
@@ -438,31 +443,29 @@ impl DualSimulation {
     pub fn advance(&mut self) -> Result<StepStats, SphError> {
         let dt = self.next_dt()?;
         let dim = self.scene.dim();
-        let margin = dt * (self.last.max_speed + 0.5 * dt * self.last.max_accel);
+        let margin =
+            dt * (self.last.max_speed + self.last.max_shift + 0.5 * dt * self.last.max_accel);
         self.update_neighbors(margin, false)?;
         let half = 0.5 * dt;
-        let (rho0, a0) = self.evaluate(&self.pos, &self.vel, &self.rho);
-        let xp: Vec<f64> = self
-            .pos
-            .iter()
-            .zip(&self.vel)
-            .map(|(x, v)| x + half * v)
+        let e0 = self.evaluate(&self.pos, &self.vel, &self.rho);
+        let xp: Vec<f64> = (0..self.pos.len())
+            .map(|i| self.pos[i] + half * e0.transport(self.vel[i], i))
             .collect();
         let vp: Vec<f64> = self
             .vel
             .iter()
-            .zip(&a0)
+            .zip(&e0.acc)
             .map(|(v, a)| v + half * a)
             .collect();
-        let (rho1, a1) = self.evaluate(&xp, &vp, &rho0);
-        for ((x, v), a) in self.pos.iter_mut().zip(self.vel.iter_mut()).zip(&a1) {
-            *x += dt * (*v + half * a);
-            *v += dt * a;
+        let e1 = self.evaluate(&xp, &vp, &e0.rho);
+        for i in 0..self.pos.len() {
+            let a = e1.acc[i];
+            self.pos[i] += dt * e1.transport(self.vel[i] + half * a, i);
+            self.vel[i] += dt * a;
         }
         for x in self.pos.chunks_exact_mut(dim) {
             self.geometry.wrap(x);
         }
-        self.rho = rho1;
         self.step += 1;
         self.time = match self.scene.dt {
             Some(dt) => self.step as f64 * dt,
@@ -476,12 +479,21 @@ impl DualSimulation {
                 quantity,
             });
         }
+        let shift_max = |e: &Evaluated| {
+            if e.shift.is_empty() {
+                0.0
+            } else {
+                max_norm(&e.shift, dim)
+            }
+        };
         self.last = StepStats {
             max_speed: max_norm(&self.vel, dim),
-            max_accel: max_norm(&a0, dim).max(max_norm(&a1, dim)),
+            max_accel: max_norm(&e0.acc, dim).max(max_norm(&e1.acc, dim)),
+            max_shift: shift_max(&e0).max(shift_max(&e1)),
             ..Default::default()
         };
-        self.acc = a1;
+        self.rho = e1.rho;
+        self.acc = e1.acc;
         if self.step.is_multiple_of(self.every) {
             self.pass()?;
         }
@@ -647,7 +659,8 @@ impl DualSimulation {
 
     /// Density (eq. 11 with `V_j = m_j / rho_prev_j`) and acceleration (eq. 12) at
     /// positions `pos` and velocities `vel`.
-    fn evaluate(&self, pos: &[f64], vel: &[f64], rho_prev: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    /// Also returns the transport-velocity shift `tau b` (empty without one).
+    fn evaluate(&self, pos: &[f64], vel: &[f64], rho_prev: &[f64]) -> Evaluated {
         let dim = self.scene.dim();
         match dim {
             2 => self.evaluate_d::<2>(pos, vel, rho_prev),
@@ -655,12 +668,7 @@ impl DualSimulation {
         }
     }
 
-    fn evaluate_d<const D: usize>(
-        &self,
-        pos: &[f64],
-        vel: &[f64],
-        rho_prev: &[f64],
-    ) -> (Vec<f64>, Vec<f64>) {
+    fn evaluate_d<const D: usize>(&self, pos: &[f64], vel: &[f64], rho_prev: &[f64]) -> Evaluated {
         let n = self.mass.len();
         let nl = &self.neighbors.list;
         let period: [f64; D] = std::array::from_fn(|k| {
@@ -711,6 +719,38 @@ impl DualSimulation {
             .collect();
         let eos = self.physics.eos;
         let p: Vec<f64> = rho.iter().map(|&r| eos.pressure(r)).collect();
+        // transport velocity (Adami 2013) with the same pair weight as the momentum
+        // equation: tau b_i = -(tau p_b/m_i) sum_j 2 V_i V_j dW/dr x_ij / r
+        let transport = self.physics.transport;
+        let mut shift = Vec::new();
+        if let Some(tv) = transport {
+            shift = vec![0.0; n * D];
+            shift
+                .par_chunks_exact_mut(D)
+                .enumerate()
+                .for_each(|(i, s)| {
+                    let vol_i = self.mass[i] / rho[i];
+                    let mut f = [0.0; D];
+                    for &j in nl.senders_of(i) {
+                        let j = j as usize;
+                        let k = &self.kernels[level(i) + level(j)];
+                        let (d, r2) = offset(i, j);
+                        if r2 >= k.support() * k.support() || r2 == 0.0 {
+                            continue;
+                        }
+                        let r = r2.sqrt();
+                        let coef = 2.0 * vol_i * self.mass[j] / rho[j] * k.dw_dr(r) / r;
+                        for (fk, dk) in f.iter_mut().zip(d) {
+                            *fk += coef * dk;
+                        }
+                    }
+                    let scale = -tv.tau * tv.pressure / self.mass[i];
+                    for (sk, fk) in s.iter_mut().zip(f) {
+                        *sk = scale * fk;
+                    }
+                });
+        }
+        let shift_ref = &shift;
         let eta = self.physics.viscosity;
         let mut acc = vec![0.0; n * D];
         acc.par_chunks_exact_mut(D).enumerate().for_each(|(i, a)| {
@@ -727,6 +767,19 @@ impl DualSimulation {
                 let vol_j = self.mass[j] / rho[j];
                 let p_avg = (rho[j] * p[i] + rho[i] * p[j]) / (rho[i] + rho[j]);
                 let coef = 2.0 * vol_i * vol_j * k.dw_dr(r) / r;
+                if transport.is_some() {
+                    // + (A_i + A_j)/2 . x_ij, A = rho v (x) tau b
+                    let (mut sd_i, mut sd_j) = (0.0, 0.0);
+                    for (kk, dk) in d.iter().enumerate() {
+                        sd_i += shift_ref[i * D + kk] * dk;
+                        sd_j += shift_ref[j * D + kk] * dk;
+                    }
+                    for (kk, fk) in f.iter_mut().enumerate() {
+                        *fk += coef
+                            * 0.5
+                            * (rho[i] * vel[i * D + kk] * sd_i + rho[j] * vel[j * D + kk] * sd_j);
+                    }
+                }
                 for (kk, fk) in f.iter_mut().enumerate() {
                     let v_ij = vel[i * D + kk] - vel[j * D + kk];
                     *fk += coef * (eta * v_ij - p_avg * d[kk]);
@@ -739,7 +792,22 @@ impl DualSimulation {
                 a[k] = f[k] / self.mass[i] + g[k];
             }
         });
-        (rho, acc)
+        Evaluated { rho, acc, shift }
+    }
+}
+
+/// Density, acceleration and transport shift of one evaluation.
+struct Evaluated {
+    rho: Vec<f64>,
+    acc: Vec<f64>,
+    /// `tau b` per coordinate; empty without a transport velocity.
+    shift: Vec<f64>,
+}
+
+impl Evaluated {
+    /// `v + tau b` at coordinate `i`.
+    fn transport(&self, v: f64, i: usize) -> f64 {
+        v + self.shift.get(i).copied().unwrap_or(0.0)
     }
 }
 

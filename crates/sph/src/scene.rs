@@ -419,13 +419,6 @@ impl Scene {
                     "dual resolution runs on the fused engine in f64 (for now)".into(),
                 ));
             }
-            if self.transport_velocity.is_some() {
-                return Err(bad(
-                    "multi_resolution",
-                    "with transport_velocity".into(),
-                    "dual resolution does not support the transport velocity yet".into(),
-                ));
-            }
         }
         if let Some(tv) = &self.transport_velocity {
             if let Some(pb) = tv.background_pressure {
