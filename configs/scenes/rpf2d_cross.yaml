@@ -15,11 +15,9 @@ fluid:
 body_force:
   kind: reverse_poiseuille
   magnitude: 1.0
-# The transport velocity (as in tgv2d.yaml) keeps the particles ordered where the
-# resolution changes: profile error at t = 2, dx = 0.025, without / with it: 0.79% /
-# 0.35% (bands), 3.9% / 1.3% (crossing), for about 35% more work per step.
-transport_velocity:
-  time_scale: 0.5
+# `--set transport_velocity.time_scale=0.5` keeps the particles ordered where they split
+# and merge, at about 30% more work per step (README, dual resolution: the tradeoff
+# command runs both).
 multi_resolution:
   fine_region:
     - kind: band

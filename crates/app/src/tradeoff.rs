@@ -131,7 +131,8 @@ fn kinetic(p: &Particles) -> f64 {
         .sum()
 }
 
-/// Runs the four configurations to each of `times` and measures them. The fine-only
+/// Runs the six configurations (fine only, coarse only, each dual scene with and
+/// without the transport velocity) to each of `times` and measures them. The fine-only
 /// run uses the dual scenes' fine `dx`, the coarse-only one twice that; the dual runs use
 /// the fine-only run's time step (eq. 17 at the fine h), the coarse-only run its own.
 pub fn run_tradeoff(
@@ -184,9 +185,21 @@ pub fn run_tradeoff(
         });
     }
     let fine_dt = runs[0].dt;
+    // each dual scene as given and with the transport velocity (tau = 0.5 h/c0)
+    let with_tv = |scene: &Scene| {
+        let mut s = scene.clone();
+        s.transport_velocity = Some(mrflow_sph::scene::TransportVelocity {
+            background_pressure: None,
+            time_scale: 0.5,
+        });
+        s
+    };
+    let (bands_tv, crossing_tv) = (with_tv(scenes.bands), with_tv(scenes.crossing));
     for (label, scene) in [
         ("dual, bands along the flow", scenes.bands),
+        ("dual, bands, transport velocity", &bands_tv),
         ("dual, interface across the flow", scenes.crossing),
+        ("dual, across, transport velocity", &crossing_tv),
     ] {
         let mut s = scene.clone();
         s.dt = Some(fine_dt);

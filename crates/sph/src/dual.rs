@@ -698,58 +698,53 @@ impl DualSimulation {
             (d, r2)
         };
         let level = |i: usize| self.coarse[i] as usize;
-        let rho: Vec<f64> = (0..n)
+        // density, eq. (11), and in the same pass the transport-velocity shift (Adami
+        // 2013) with the pair weight of the momentum equation and the volumes of the
+        // previous evaluation, as eq. (11) uses them:
+        // tau b_i = -(tau p_b/m_i) sum_j 2 V_i V_j dW/dr x_ij / r
+        let transport = self.physics.transport;
+        let with_shift = transport.is_some();
+        let pass: Vec<(f64, [f64; D])> = (0..n)
             .into_par_iter()
             .map(|i| {
                 let w0 = self.kernels[2 * level(i)].w(0.0);
+                let vol_i = self.mass[i] / rho_prev[i];
                 let mut num = self.mass[i] * w0;
-                let mut den = self.mass[i] / rho_prev[i] * w0;
+                let mut den = vol_i * w0;
+                let mut b = [0.0; D];
                 for &j in nl.senders_of(i) {
                     let j = j as usize;
                     let k = &self.kernels[level(i) + level(j)];
-                    let (_, r2) = offset(i, j);
+                    let (d, r2) = offset(i, j);
                     if r2 < k.support() * k.support() {
-                        let w = k.w(r2.sqrt());
+                        let r = r2.sqrt();
+                        let w = k.w(r);
+                        let vol_j = self.mass[j] / rho_prev[j];
                         num += self.mass[j] * w;
-                        den += self.mass[j] / rho_prev[j] * w;
+                        den += vol_j * w;
+                        if with_shift && r2 > 0.0 {
+                            let coef = 2.0 * vol_i * vol_j * k.dw_dr(r) / r;
+                            for (bk, dk) in b.iter_mut().zip(d) {
+                                *bk += coef * dk;
+                            }
+                        }
                     }
                 }
-                num / den
+                if let Some(tv) = transport {
+                    let scale = -tv.tau * tv.pressure / self.mass[i];
+                    b.iter_mut().for_each(|x| *x *= scale);
+                }
+                (num / den, b)
             })
             .collect();
+        let rho: Vec<f64> = pass.iter().map(|p| p.0).collect();
+        let shift: Vec<f64> = if with_shift {
+            pass.iter().flat_map(|p| p.1).collect()
+        } else {
+            Vec::new()
+        };
         let eos = self.physics.eos;
         let p: Vec<f64> = rho.iter().map(|&r| eos.pressure(r)).collect();
-        // transport velocity (Adami 2013) with the same pair weight as the momentum
-        // equation: tau b_i = -(tau p_b/m_i) sum_j 2 V_i V_j dW/dr x_ij / r
-        let transport = self.physics.transport;
-        let mut shift = Vec::new();
-        if let Some(tv) = transport {
-            shift = vec![0.0; n * D];
-            shift
-                .par_chunks_exact_mut(D)
-                .enumerate()
-                .for_each(|(i, s)| {
-                    let vol_i = self.mass[i] / rho[i];
-                    let mut f = [0.0; D];
-                    for &j in nl.senders_of(i) {
-                        let j = j as usize;
-                        let k = &self.kernels[level(i) + level(j)];
-                        let (d, r2) = offset(i, j);
-                        if r2 >= k.support() * k.support() || r2 == 0.0 {
-                            continue;
-                        }
-                        let r = r2.sqrt();
-                        let coef = 2.0 * vol_i * self.mass[j] / rho[j] * k.dw_dr(r) / r;
-                        for (fk, dk) in f.iter_mut().zip(d) {
-                            *fk += coef * dk;
-                        }
-                    }
-                    let scale = -tv.tau * tv.pressure / self.mass[i];
-                    for (sk, fk) in s.iter_mut().zip(f) {
-                        *sk = scale * fk;
-                    }
-                });
-        }
         let shift_ref = &shift;
         let eta = self.physics.viscosity;
         let mut acc = vec![0.0; n * D];
