@@ -71,8 +71,14 @@ fn main() -> Result<()> {
         "done"
     );
     if summary.outcome == Outcome::Interrupted {
+        // resuming needs the same scene and overrides
+        let sets: String = args
+            .overrides
+            .iter()
+            .map(|o| format!(" --set '{o}'"))
+            .collect();
         eprintln!(
-            "interrupted after {} steps; continue with: sph {} --out {} --resume",
+            "interrupted after {} steps; continue with: sph {} --out {}{sets} --resume",
             summary.steps,
             args.scene.display(),
             args.out.display()
