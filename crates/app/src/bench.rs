@@ -106,8 +106,8 @@ pub fn bench_multires(
     repeats: usize,
     device: &Device,
 ) -> Result<MultiresBench> {
-    use burn::tensor::{DType, Tensor, TensorData};
-    use mrflow_multires::apply::{Nodes, Periodicity, PlanTensors, apply};
+    use burn::tensor::DType;
+    use mrflow_multires::apply::{Periodicity, PlanTensors, apply};
     use mrflow_multires::{AssignParams, Capacity, NodeView, Region, Shape, plan};
 
     let mut s = scene.clone();
@@ -121,9 +121,8 @@ pub fn bench_multires(
     mr.every = u64::MAX;
     s.validate(std::path::Path::new("benchmark scene"))?;
     let mut sim = mrflow_sph::dual::DualSimulation::new(&s, device)?;
-    let st = sim.state();
     let dim = s.dim();
-    let n = st.coarse.len();
+    let n = sim.len();
     let cap = sim.capacity();
     let geometry = sim.region().geometry().clone();
     // the same shapes, drifting by 3 dx along x in one time unit, seen at t = 1
@@ -158,22 +157,11 @@ pub fn bench_multires(
         merges: cap.merges.max(n / 4),
         splits: cap.splits.max(n / 4),
     };
-    let c = capacity.nodes;
-    let mut x = vec![0.0; c * dim];
-    let mut v = vec![0.0; c * dim];
-    let mut m = vec![0.0; c];
-    let mut live = vec![false; c];
-    let mut coarse = vec![false; c];
-    for i in 0..n {
-        x[i * dim..(i + 1) * dim].copy_from_slice(&st.particles.positions[i * dim..(i + 1) * dim]);
-        v[i * dim..(i + 1) * dim].copy_from_slice(&st.particles.velocities[i * dim..(i + 1) * dim]);
-        m[i] = st.particles.mass[i];
-        live[i] = true;
-        coarse[i] = st.coarse[i];
-    }
+    let snap = sim.snapshot();
+    let (live, coarse) = (snap.live(), snap.coarse());
     let view = NodeView {
-        positions: &x,
-        masses: &m,
+        positions: &snap.positions,
+        masses: &snap.mass,
         live: &live,
         coarse: &coarse,
     };
@@ -190,21 +178,10 @@ pub fn bench_multires(
         last = Some(p);
     }
     let p = last.context("at least one repeat")?;
-    let flags = |f: &[bool]| -> Vec<f64> { f.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect() };
-    let t2 = |data: Vec<f64>, cols: usize| {
-        Tensor::<2>::from_data(TensorData::new(data, [c, cols]), (device, DType::F64))
-    };
     let geo = Periodicity::of(&geometry);
     let mut applies = Vec::new();
     for _ in 0..repeats.max(1) {
-        let nodes = Nodes {
-            positions: t2(x.clone(), dim),
-            velocities: t2(v.clone(), dim),
-            masses: t2(m.clone(), 1),
-            live: t2(flags(&live), 1),
-            coarse: t2(flags(&coarse), 1),
-            fields: Some(t2(vec![1.0; c], 1)),
-        };
+        let nodes = snap.to_nodes(device);
         let start = Instant::now();
         let out = apply(nodes, &PlanTensors::new(&p, device, DType::F64), &geo, dx);
         let back = out.positions.into_data().convert::<f64>();
@@ -221,7 +198,7 @@ pub fn bench_multires(
     }
     Ok(MultiresBench {
         n,
-        capacity: c,
+        capacity: capacity.nodes,
         splits: p.report.splits,
         merges: p.report.merges,
         ungrouped: p.report.ungrouped,

@@ -100,6 +100,20 @@ impl PlanTensors {
     }
 }
 
+impl Nodes {
+    /// The same rows plus a zero sink row at index `n`, where padding operations point.
+    fn with_sink(self) -> Self {
+        Self {
+            positions: with_sink(self.positions),
+            velocities: with_sink(self.velocities),
+            masses: with_sink(self.masses),
+            live: with_sink(self.live),
+            coarse: with_sink(self.coarse),
+            fields: self.fields.map(with_sink),
+        }
+    }
+}
+
 fn with_sink(t: Tensor<2>) -> Tensor<2> {
     let [_, c] = t.dims();
     let zero = Tensor::<2>::zeros([1, c], (&t.device(), t.dtype()));
@@ -160,12 +174,14 @@ pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity) -> Nodes {
     if m_ops == 0 {
         return nodes;
     }
-    let x = with_sink(nodes.positions);
-    let v = with_sink(nodes.velocities);
-    let m = with_sink(nodes.masses);
-    let live = with_sink(nodes.live);
-    let coarse = with_sink(nodes.coarse);
-    let fields = nodes.fields.map(with_sink);
+    let Nodes {
+        positions: x,
+        velocities: v,
+        masses: m,
+        live,
+        coarse,
+        fields,
+    } = nodes.with_sink();
     let idx = plan.merge_members.clone();
     let xm = x.clone().select(0, idx.clone()).reshape([m_ops, g, dim]); // [M, G, dim]
     let vm = v.clone().select(0, idx.clone()).reshape([m_ops, g, dim]);
@@ -231,12 +247,14 @@ pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) 
     if s_ops == 0 {
         return nodes;
     }
-    let x = with_sink(nodes.positions);
-    let v = with_sink(nodes.velocities);
-    let m = with_sink(nodes.masses);
-    let live = with_sink(nodes.live);
-    let coarse = with_sink(nodes.coarse);
-    let fields = nodes.fields.map(with_sink);
+    let Nodes {
+        positions: x,
+        velocities: v,
+        masses: m,
+        live,
+        coarse,
+        fields,
+    } = nodes.with_sink();
     let parent = plan.split_parent.clone();
     // daughter k sits at offset (+-1, +-1, ...) dx_fine/2, bit j of k choosing the sign on axis j
     let corners: Vec<f64> = (0..g)

@@ -383,6 +383,30 @@ impl Grouping {
         let tolerance2 = 0.25 * params.dx_fine * params.dx_fine;
         let cap2 = params.max_group_radius * params.max_group_radius;
         let m_lead = nodes.masses[lead];
+        let offsets = &self.offsets;
+        // centre of mass of lead + members (offset from the lead), mass-weighted second
+        // moment about it, and the largest squared distance from it
+        let spread = |members: &[usize]| -> (f64, f64, [f64; 3]) {
+            let mut m = m_lead;
+            let mut c = [0.0; 3];
+            for &p in members {
+                let mp = nodes.masses[pool[p]];
+                m += mp;
+                for (a, ca) in c.iter_mut().enumerate().take(dim) {
+                    *ca += mp * offsets[p * dim + a];
+                }
+            }
+            c.iter_mut().for_each(|v| *v /= m);
+            let lead_r2: f64 = c[..dim].iter().map(|v| v * v).sum();
+            let (mut moment, mut worst) = (m_lead * lead_r2, lead_r2);
+            for &p in members {
+                let o = &offsets[p * dim..(p + 1) * dim];
+                let d2: f64 = (0..dim).map(|a| (o[a] - c[a]).powi(2)).sum();
+                moment += nodes.masses[pool[p]] * d2;
+                worst = worst.max(d2);
+            }
+            (moment, worst, c)
+        };
         let mut best: Option<(f64, Vec<usize>, [f64; 3])> = None;
         let mut members = Vec::with_capacity(corners - 1);
         for orientation in 0..corners {
@@ -421,25 +445,7 @@ impl Grouping {
             if members.len() != corners - 1 {
                 continue;
             }
-            let mut m = m_lead;
-            let mut c = [0.0; 3];
-            for &p in &members {
-                let mp = nodes.masses[pool[p]];
-                m += mp;
-                for (a, ca) in c.iter_mut().enumerate().take(dim) {
-                    *ca += mp * self.offsets[p * dim + a];
-                }
-            }
-            c.iter_mut().for_each(|v| *v /= m);
-            let lead_r2: f64 = c[..dim].iter().map(|v| v * v).sum();
-            let mut moment = m_lead * lead_r2;
-            let mut worst = lead_r2;
-            for &p in &members {
-                let o = &self.offsets[p * dim..(p + 1) * dim];
-                let d2: f64 = (0..dim).map(|a| (o[a] - c[a]).powi(2)).sum();
-                moment += nodes.masses[pool[p]] * d2;
-                worst = worst.max(d2);
-            }
+            let (moment, worst, c) = spread(&members);
             if worst <= cap2 && best.as_ref().is_none_or(|b| moment < b.0) {
                 best = Some((moment, members.clone(), c));
             }
@@ -448,21 +454,7 @@ impl Grouping {
             // no lattice cube (leftovers of sheared rows): the seed's nearest candidates,
             // within twice the size cap
             let members: Vec<usize> = (0..corners - 1).collect();
-            let mut m = m_lead;
-            let mut c = [0.0; 3];
-            for &p in &members {
-                let mp = nodes.masses[pool[p]];
-                m += mp;
-                for (a, ca) in c.iter_mut().enumerate().take(dim) {
-                    *ca += mp * self.offsets[p * dim + a];
-                }
-            }
-            c.iter_mut().for_each(|v| *v /= m);
-            let mut worst: f64 = c[..dim].iter().map(|v| v * v).sum();
-            for &p in &members {
-                let o = &self.offsets[p * dim..(p + 1) * dim];
-                worst = worst.max((0..dim).map(|a| (o[a] - c[a]).powi(2)).sum());
-            }
+            let (_, worst, c) = spread(&members);
             if worst <= 4.0 * cap2 {
                 best = Some((0.0, members, c));
             }

@@ -120,6 +120,37 @@ pub struct DualSnapshot {
     pub totals: PassTotals,
 }
 
+impl DualSnapshot {
+    /// `[capacity]` whether each slot holds a particle.
+    pub fn live(&self) -> Vec<bool> {
+        self.kind.iter().map(|&k| k >= 0).collect()
+    }
+
+    /// `[capacity]` whether each slot holds a coarse particle.
+    pub fn coarse(&self) -> Vec<bool> {
+        self.kind.iter().map(|&k| k == 1).collect()
+    }
+
+    /// The slots as the multires kit's node tensors on `device` (f64), the density as
+    /// the one carried field.
+    pub fn to_nodes(&self, device: &Device) -> Nodes {
+        let c = self.kind.len();
+        let dim = self.positions.len() / c.max(1);
+        let t = |data: Vec<f64>, cols: usize| {
+            Tensor::<2>::from_data(TensorData::new(data, [c, cols]), (device, DType::F64))
+        };
+        let flag = |f: Vec<bool>| f.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
+        Nodes {
+            positions: t(self.positions.clone(), dim),
+            velocities: t(self.velocities.clone(), dim),
+            masses: t(self.mass.clone(), 1),
+            live: t(flag(self.live()), 1),
+            coarse: t(flag(self.coarse()), 1),
+            fields: Some(t(self.density.clone(), 1)),
+        }
+    }
+}
+
 /// The state a dual-resolution run exposes: the live particles and their resolution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DualState {
@@ -505,24 +536,11 @@ impl DualSimulation {
     pub fn pass(&mut self) -> Result<PlanReport, SphError> {
         let dim = self.scene.dim();
         let c = self.capacity.nodes;
-        let mut x = vec![0.0; c * dim];
-        let mut v = vec![0.0; c * dim];
-        let mut m = vec![0.0; c];
-        let mut rho = vec![0.0; c];
-        let mut live = vec![false; c];
-        let mut coarse = vec![false; c];
-        for (i, &s) in self.slot.iter().enumerate() {
-            let s = s as usize;
-            x[s * dim..(s + 1) * dim].copy_from_slice(&self.pos[i * dim..(i + 1) * dim]);
-            v[s * dim..(s + 1) * dim].copy_from_slice(&self.vel[i * dim..(i + 1) * dim]);
-            m[s] = self.mass[i];
-            rho[s] = self.rho[i];
-            live[s] = true;
-            coarse[s] = self.coarse[i];
-        }
+        let snap = self.snapshot();
+        let (live, coarse) = (snap.live(), snap.coarse());
         let view = NodeView {
-            positions: &x,
-            masses: &m,
+            positions: &snap.positions,
+            masses: &snap.mass,
             live: &live,
             coarse: &coarse,
         };
@@ -537,20 +555,8 @@ impl DualSimulation {
         }
         let before = Moments::of(&self.mass, &self.vel, dim);
         let dev = &self.device;
-        let t = |data: Vec<f64>, cols: usize| {
-            Tensor::<2>::from_data(TensorData::new(data, [c, cols]), (dev, DType::F64))
-        };
-        let flag = |f: &[bool]| f.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
-        let nodes = Nodes {
-            positions: t(x, dim),
-            velocities: t(v, dim),
-            masses: t(m, 1),
-            live: t(flag(&live), 1),
-            coarse: t(flag(&coarse), 1),
-            fields: Some(t(rho, 1)),
-        };
         let out = apply(
-            nodes,
+            snap.to_nodes(dev),
             &PlanTensors::new(&p, dev, DType::F64),
             &Periodicity::of(&self.geometry),
             self.scene.dx,
