@@ -127,14 +127,7 @@ pub fn run_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
                     writer.flush(Some(&last_checkpoint(&writer, &sim)?), false)?;
                 }
                 bar.abandon();
-                return Err(e).with_context(|| {
-                    format!(
-                        "simulation stopped; {} frames up to t = {:.4} are in {}",
-                        writer.n_frames(),
-                        writer.times().last().copied().unwrap_or(0.0),
-                        opts.out.display()
-                    )
-                });
+                return Err(e).with_context(|| stopped(&writer, opts.out));
             }
         }
         if sim.step % scene.output.every == 0 || sim.finished() {
@@ -206,13 +199,19 @@ fn progress_position(sim: &Simulation) -> u64 {
 }
 
 fn progress_bar(sim: &Simulation, show: bool) -> ProgressBar {
+    let bar = match sim.total_steps() {
+        Some(n) => styled_bar(show, n, "steps"),
+        None => styled_bar(show, 1000, "permille of t_end"),
+    };
+    bar.set_position(progress_position(sim));
+    bar
+}
+
+/// A progress bar of `len` `unit`s, hidden unless `show`.
+fn styled_bar(show: bool, len: u64, unit: &str) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
     }
-    let (len, unit) = match sim.total_steps() {
-        Some(n) => (n, "steps"),
-        None => (1000, "permille of t_end"),
-    };
     let bar = ProgressBar::new(len);
     bar.set_style(
         ProgressStyle::with_template(&format!(
@@ -220,8 +219,17 @@ fn progress_bar(sim: &Simulation, show: bool) -> ProgressBar {
         ))
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    bar.set_position(progress_position(sim));
     bar
+}
+
+/// What a run that stopped on an error left on disk.
+fn stopped(writer: &DatasetWriter, out: &Path) -> String {
+    format!(
+        "simulation stopped; {} frames up to t = {:.4} are in {}",
+        writer.n_frames(),
+        writer.times().last().copied().unwrap_or(0.0),
+        out.display()
+    )
 }
 
 /// Simulates a dual-resolution `scene` (one with `multi_resolution`) and writes its
@@ -249,18 +257,8 @@ pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
         scene = %scene.name,
         "simulating (dual resolution, fused f64)"
     );
-    let bar = if opts.progress {
-        let bar = ProgressBar::new(1000);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:40}] {pos}/{len} permille of t_end eta {eta} {msg}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        bar
-    } else {
-        ProgressBar::hidden()
-    };
+    let bar = styled_bar(opts.progress, 1000, "permille of t_end");
+    bar.set_position((1000.0 * sim.time / scene.t_end) as u64);
     let start = Instant::now();
     let start_step = sim.step;
     let mut last_flush = Instant::now();
@@ -280,14 +278,7 @@ pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
         if let Err(e) = sim.advance() {
             writer.flush_dual(&snap, snap_frames, false)?;
             bar.abandon();
-            return Err(e).with_context(|| {
-                format!(
-                    "simulation stopped; {} frames up to t = {:.4} are in {}",
-                    writer.n_frames(),
-                    writer.times().last().copied().unwrap_or(0.0),
-                    opts.out.display()
-                )
-            });
+            return Err(e).with_context(|| stopped(&writer, opts.out));
         }
         if sim.step % scene.output.every == 0 || sim.finished() {
             writer.push_dual(sim.time, &sim.state())?;

@@ -49,6 +49,24 @@ impl Periodicity {
             periodic: geometry.periodic().to_vec(),
         }
     }
+
+    /// `[1, dim]` rows of the lower corner, the edge lengths, and the edge lengths on
+    /// periodic axes with 0 on open ones.
+    fn rows(&self, device: &Device, dtype: DType) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
+        let dim = self.lengths.len();
+        let row =
+            |v: Vec<f64>| Tensor::<2>::from_data(TensorData::new(v, [1, dim]), (device, dtype));
+        let period = (0..dim)
+            .map(|k| {
+                if self.periodic[k] {
+                    self.lengths[k]
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        (row(self.lo.clone()), row(self.lengths.clone()), row(period))
+    }
 }
 
 /// Device copies of a plan's index lists.
@@ -130,15 +148,7 @@ fn minimum_image(d: Tensor<2>, geo: &Periodicity, device: &Device, dtype: DType)
     if !geo.periodic.iter().any(|&p| p) {
         return d;
     }
-    let dim = geo.lengths.len();
-    let period: Vec<f64> = (0..dim)
-        .map(|k| if geo.periodic[k] { geo.lengths[k] } else { 0.0 })
-        .collect();
-    let length = Tensor::<2>::from_data(
-        TensorData::new(geo.lengths.clone(), [1, dim]),
-        (device, dtype),
-    );
-    let period = Tensor::<2>::from_data(TensorData::new(period, [1, dim]), (device, dtype));
+    let (_, length, period) = geo.rows(device, dtype);
     d.clone() - (d / length).round() * period
 }
 
@@ -147,16 +157,7 @@ fn wrap(x: Tensor<2>, geo: &Periodicity, device: &Device, dtype: DType) -> Tenso
     if !geo.periodic.iter().any(|&p| p) {
         return x;
     }
-    let dim = geo.lengths.len();
-    let period: Vec<f64> = (0..dim)
-        .map(|k| if geo.periodic[k] { geo.lengths[k] } else { 0.0 })
-        .collect();
-    let lo = Tensor::<2>::from_data(TensorData::new(geo.lo.clone(), [1, dim]), (device, dtype));
-    let length = Tensor::<2>::from_data(
-        TensorData::new(geo.lengths.clone(), [1, dim]),
-        (device, dtype),
-    );
-    let period = Tensor::<2>::from_data(TensorData::new(period, [1, dim]), (device, dtype));
+    let (lo, length, period) = geo.rows(device, dtype);
     let rel = x - lo.clone();
     rel.clone() - (rel / length).floor() * period + lo
 }
