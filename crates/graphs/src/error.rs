@@ -97,6 +97,22 @@ pub enum GraphsError {
         /// The error from `kiddo`.
         source: kiddo::kd_tree::ConstructionError,
     },
+    /// A padded graph does not fit its fixed capacity.
+    #[error(
+        "graph capacity too small: {needed} {what} needed, capacity {capacity} \
+         (raise the {what} capacity to at least {needed})"
+    )]
+    Capacity {
+        /// `nodes` or `edges`.
+        what: &'static str,
+        /// How many the graph needs (nodes: the particles plus one padding node).
+        needed: usize,
+        /// How many the capacity holds.
+        capacity: usize,
+    },
+    /// The arrays handed to the graph builder disagree.
+    #[error("graph input: {0}")]
+    Input(String),
 }
 
 #[cfg(test)]

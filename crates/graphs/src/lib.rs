@@ -1,4 +1,5 @@
-//! Periodic geometry and radius neighbour search for particle simulations and graph networks.
+//! Periodic geometry, radius neighbour search and the padded [`GraphsTuple`] for particle
+//! simulations and graph networks.
 //!
 //! [`search`] returns every directed edge `i -> j` whose minimum-image distance is within the
 //! sender's radius, `|x_i - x_j| <= r_i`, as a [`NeighborList`] in compressed sparse rows grouped
@@ -28,7 +29,10 @@ pub mod error;
 pub mod geometry;
 /// Radius neighbour search: cell list, k-d tree and brute force.
 pub mod neighbors;
+/// The padded `GraphsTuple` of the learned simulator, built on the host, used on a device.
+pub mod tuple;
 
 pub use error::GraphsError;
 pub use geometry::PeriodicBox;
 pub use neighbors::{NeighborList, Radius, SearchMethod, search};
+pub use tuple::{Capacity, GraphSample, GraphsTuple, HostGraph, masked_mean};

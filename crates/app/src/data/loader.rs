@@ -1,0 +1,407 @@
+//! Padded training batches, made on a worker thread so the device never waits on the host.
+//!
+//! Batch `s` of a run depends only on the seed and `s`: epoch `s / batches_per_epoch` shuffles
+//! the windows with its own seeded stream, and the noise of batch `s` comes from stream `s`.
+//! An interrupted run that resumes at step `s` therefore sees exactly the batches it would
+//! have seen.
+
+use std::ops::Range;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+use anyhow::{Context, Result, bail};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+use mrflow_graphs::{Capacity, GraphSample, HostGraph, PeriodicBox, Radius, SearchMethod, search};
+
+use super::window::{Window, periodic_box, random_walk_noise, windows};
+use super::{DatasetMeta, LearnDataset, Split};
+
+/// Stream offset of the epoch shuffles (the noise uses streams `0..steps`).
+const SHUFFLE_STREAM: u64 = 1 << 62;
+
+/// The external force at each position, `[n, dim]`, or `None` without one.
+pub fn force_field(meta: &DatasetMeta, positions: &[f32]) -> Option<Vec<f32>> {
+    let f = meta.external_force.as_ref()?;
+    let dim = meta.dim;
+    let lo: Vec<f64> = meta.bounds.iter().map(|b| b[0]).collect();
+    let hi: Vec<f64> = meta.bounds.iter().map(|b| b[1]).collect();
+    let mut out = vec![0.0f32; positions.len()];
+    for (p, o) in positions.chunks_exact(dim).zip(out.chunks_exact_mut(dim)) {
+        f.at(p, &lo, &hi, o);
+    }
+    Some(out)
+}
+
+/// The graph of one state for a rollout step: positions `[t, n, dim]` (oldest first), no
+/// target.
+///
+/// # Errors
+/// Capacity and input errors of [`HostGraph::build`].
+pub fn rollout_graph(
+    meta: &DatasetMeta,
+    bx: &PeriodicBox,
+    positions: &[f32],
+    n_frames: usize,
+    particle_type: &[i32],
+    capacity: Capacity,
+) -> Result<HostGraph> {
+    let n = particle_type.len();
+    let current = &positions[(n_frames - 1) * n * meta.dim..];
+    let force = force_field(meta, current);
+    let sample = GraphSample {
+        positions,
+        n_frames,
+        particle_type,
+        mass: None,
+        is_coarse: None,
+        target: None,
+        force: force.as_deref(),
+    };
+    Ok(HostGraph::build(
+        &[sample],
+        bx,
+        meta.connectivity_radius,
+        capacity,
+    )?)
+}
+
+/// The largest edge count of any graph in `split`, sampled at up to `max_frames` evenly
+/// spaced frames, times `batch_size`, with `headroom` (>= 1), and the node capacity of a
+/// batch (plus one padding node).
+///
+/// # Errors
+/// Neighbour-search errors (non-finite positions, a radius too large for the box).
+pub fn estimate_capacity(
+    meta: &DatasetMeta,
+    split: &Split,
+    batch_size: usize,
+    headroom: f64,
+    max_frames: usize,
+) -> Result<Capacity> {
+    let bx = periodic_box(meta)?;
+    let total: usize = split.sequences.iter().map(|s| s.n_frames).sum();
+    let stride = total.div_ceil(max_frames.max(1)).max(1);
+    let (mut max_edges, mut max_nodes) = (0usize, 0usize);
+    let mut k = 0usize;
+    for (si, s) in split.sequences.iter().enumerate() {
+        max_nodes = max_nodes.max(s.n_particles);
+        for t in 0..s.n_frames {
+            if k.is_multiple_of(stride) {
+                let p: Vec<f64> = s.frame(t, meta.dim).iter().map(|&x| x as f64).collect();
+                let list = search(
+                    &p,
+                    Radius::Uniform(meta.connectivity_radius),
+                    &bx,
+                    SearchMethod::CellList,
+                    false,
+                )
+                .with_context(|| format!("neighbour search in sequence {si}, frame {t}"))?;
+                max_edges = max_edges.max(list.n_edges());
+            }
+            k += 1;
+        }
+    }
+    Ok(Capacity {
+        nodes: batch_size * max_nodes + 1,
+        edges: ((batch_size * max_edges) as f64 * headroom.max(1.0)).ceil() as usize,
+    })
+}
+
+/// What makes the batches of a run.
+#[derive(Clone, Debug)]
+pub struct BatchSource {
+    dataset: Arc<LearnDataset>,
+    windows: Vec<Window>,
+    bx: PeriodicBox,
+    input_frames: usize,
+    batch_size: usize,
+    noise_std: f64,
+    seed: u64,
+    capacity: Capacity,
+}
+
+impl BatchSource {
+    /// Batches of `batch_size` training windows of `input_frames` frames, with random-walk
+    /// noise of standard deviation `noise_std` (frame units) on the input velocities.
+    ///
+    /// # Errors
+    /// When the training split has no window or `batch_size` exceeds the windows.
+    pub fn new(
+        dataset: Arc<LearnDataset>,
+        input_frames: usize,
+        batch_size: usize,
+        noise_std: f64,
+        seed: u64,
+        capacity: Capacity,
+    ) -> Result<Self> {
+        let windows = windows(&dataset.train, input_frames).context("the training split")?;
+        if batch_size == 0 || batch_size > windows.len() {
+            bail!(
+                "batch_size must be between 1 and the {} training windows, got {batch_size}",
+                windows.len()
+            );
+        }
+        let bx = periodic_box(&dataset.meta)?;
+        Ok(Self {
+            dataset,
+            windows,
+            bx,
+            input_frames,
+            batch_size,
+            noise_std,
+            seed,
+            capacity,
+        })
+    }
+
+    /// Training windows.
+    pub fn n_windows(&self) -> usize {
+        self.windows.len()
+    }
+
+    /// Batches per epoch (the remainder of the windows is left for the next epoch's shuffle).
+    pub fn batches_per_epoch(&self) -> u64 {
+        (self.windows.len() / self.batch_size) as u64
+    }
+
+    /// The capacity the batches are padded to.
+    pub fn capacity(&self) -> Capacity {
+        self.capacity
+    }
+
+    fn epoch_order(&self, epoch: u64) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.windows.len()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(SHUFFLE_STREAM + epoch);
+        order.shuffle(&mut rng);
+        order
+    }
+
+    /// Batch number `step`, built on the host; `cache` keeps the current epoch's order.
+    ///
+    /// # Errors
+    /// When the batch does not fit the capacity (with the numbers).
+    pub fn batch(&self, step: u64, cache: &mut Option<(u64, Vec<usize>)>) -> Result<HostGraph> {
+        let per_epoch = self.batches_per_epoch();
+        let epoch = step / per_epoch;
+        if cache.as_ref().is_none_or(|(e, _)| *e != epoch) {
+            *cache = Some((epoch, self.epoch_order(epoch)));
+        }
+        let order = &cache.as_ref().map(|c| &c.1).expect("set above")[..];
+        let first = ((step % per_epoch) as usize) * self.batch_size;
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(step);
+        let meta = &self.dataset.meta;
+        let dim = meta.dim;
+        let t = self.input_frames;
+        let mut inputs = Vec::with_capacity(self.batch_size);
+        for &w in &order[first..first + self.batch_size] {
+            let Window { sequence, start } = self.windows[w];
+            let seq = &self.dataset.train.sequences[sequence];
+            let len = seq.n_particles * dim;
+            let mut positions = seq.positions[start * len..(start + t) * len].to_vec();
+            let mut target = seq.frame(start + t, dim).to_vec();
+            let noise = random_walk_noise(&mut rng, t, seq.n_particles, dim, self.noise_std);
+            for (p, z) in positions.iter_mut().zip(&noise) {
+                *p += z;
+            }
+            // the target moves with the last input frame's noise, so the model learns to
+            // correct the noisy velocity rather than to reproduce it (GNS)
+            for (x, z) in target.iter_mut().zip(&noise[(t - 1) * len..]) {
+                *x += z;
+            }
+            let force = force_field(meta, &positions[(t - 1) * len..]);
+            inputs.push((positions, target, force, &seq.particle_type));
+        }
+        let samples: Vec<GraphSample<'_>> = inputs
+            .iter()
+            .map(|(p, x, f, ty)| GraphSample {
+                positions: p,
+                n_frames: t,
+                particle_type: ty,
+                mass: None,
+                is_coarse: None,
+                target: Some(x),
+                force: f.as_deref(),
+            })
+            .collect();
+        HostGraph::build(&samples, &self.bx, meta.connectivity_radius, self.capacity)
+            .with_context(|| format!("batch {step}"))
+    }
+}
+
+/// Makes batches `steps` in order on a worker thread, `prefetch` ahead.
+pub struct Loader {
+    rx: Option<Receiver<Result<(u64, HostGraph)>>>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Loader {
+    /// Starts the worker.
+    pub fn spawn(source: Arc<BatchSource>, steps: Range<u64>, prefetch: usize) -> Self {
+        let (tx, rx): (SyncSender<Result<(u64, HostGraph)>>, _) = sync_channel(prefetch.max(1));
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let handle = std::thread::Builder::new()
+            .name("mrflow-loader".into())
+            .spawn(move || {
+                let mut cache = None;
+                for step in steps {
+                    if flag.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let b = source.batch(step, &mut cache).map(|g| (step, g));
+                    let failed = b.is_err();
+                    if tx.send(b).is_err() || failed {
+                        break;
+                    }
+                }
+            })
+            .ok();
+        Self {
+            rx: Some(rx),
+            stop,
+            handle,
+        }
+    }
+
+    /// The next batch, `None` when the range is done.
+    pub fn next_batch(&mut self) -> Option<Result<(u64, HostGraph)>> {
+        match self.rx.as_ref()?.recv() {
+            Ok(b) => Some(b),
+            Err(_) if self.handle.is_none() => Some(Err(anyhow::anyhow!(
+                "the loader thread could not be started"
+            ))),
+            Err(_) => None,
+        }
+    }
+}
+
+impl Drop for Loader {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        // dropping the receiver unblocks a worker waiting to send
+        self.rx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{ExternalForce, Sequence};
+
+    fn lattice_dataset(frames: usize) -> LearnDataset {
+        // 8 x 8 particles drifting with a small shear in a periodic unit box
+        let n_side = 8;
+        let dx = 1.0 / n_side as f32;
+        let mut positions = Vec::new();
+        for t in 0..frames {
+            for i in 0..n_side {
+                for j in 0..n_side {
+                    let y = (j as f32 + 0.5) * dx;
+                    let x = ((i as f32 + 0.5) * dx + 0.003 * t as f32 * (y - 0.5)).rem_euclid(1.0);
+                    positions.extend([x, y]);
+                }
+            }
+        }
+        let seq = Sequence {
+            positions,
+            particle_type: vec![0; n_side * n_side],
+            n_frames: frames,
+            n_particles: n_side * n_side,
+        };
+        LearnDataset {
+            meta: DatasetMeta {
+                dim: 2,
+                bounds: vec![[0.0, 1.0], [0.0, 1.0]],
+                periodic: vec![true, true],
+                dt: 0.05,
+                dx: dx as f64,
+                connectivity_radius: 1.5 * dx as f64,
+                external_force: Some(ExternalForce::ReversePoiseuille { magnitude: 1.0 }),
+                stats: None,
+            },
+            train: Split {
+                sequences: vec![seq.clone()],
+            },
+            valid: Split {
+                sequences: vec![seq.clone()],
+            },
+            test: Split {
+                sequences: vec![seq],
+            },
+        }
+    }
+
+    #[test]
+    fn batches_are_a_function_of_seed_and_step() {
+        let ds = Arc::new(lattice_dataset(20));
+        let cap = estimate_capacity(&ds.meta, &ds.train, 2, 1.2, 100).expect("capacity");
+        // 64 particles with 8 neighbours each (1.5 dx covers the 3x3 block): 512 per graph
+        assert_eq!(cap.nodes, 129);
+        assert_eq!(cap.edges, (2.0f64 * 512.0 * 1.2).ceil() as usize);
+        let src = Arc::new(BatchSource::new(ds, 6, 2, 3e-4, 11, cap).expect("source"));
+        assert_eq!(src.n_windows(), 14);
+        assert_eq!(src.batches_per_epoch(), 7);
+        let mut cache = None;
+        let direct: Vec<HostGraph> = (0..10)
+            .map(|s| src.batch(s, &mut cache).expect("batch"))
+            .collect();
+        // a loader started at step 4 (a resumed run) sees the same batches 4..10
+        let mut loader = Loader::spawn(src.clone(), 4..10, 2);
+        for want in &direct[4..] {
+            let (_, got) = loader.next_batch().expect("batch").expect("ok");
+            assert_eq!(&got, want);
+        }
+        assert!(loader.next_batch().is_none());
+        // different steps differ (order and noise)
+        assert_ne!(direct[0].position_history, direct[1].position_history);
+        // the force field follows the current positions: +1 below y = 0.5, -1 above
+        let f = direct[0].force.as_ref().expect("force");
+        let (hist, cap_n) = (&direct[0].position_history, cap.nodes);
+        for i in 0..direct[0].n_node {
+            let y = hist[(5 * cap_n + i) * 2 + 1];
+            assert_eq!(f[i * 2], if y <= 0.5 { 1.0 } else { -1.0 });
+        }
+    }
+
+    #[test]
+    fn noise_moves_the_target_with_the_last_frame() {
+        let ds = Arc::new(lattice_dataset(8));
+        let cap = estimate_capacity(&ds.meta, &ds.train, 1, 1.5, 100).expect("capacity");
+        let noisy = BatchSource::new(ds.clone(), 6, 1, 1e-3, 3, cap).expect("noisy");
+        let clean = BatchSource::new(ds, 6, 1, 0.0, 3, cap).expect("clean");
+        let (a, b) = (
+            noisy.batch(0, &mut None).expect("a"),
+            clean.batch(0, &mut None).expect("b"),
+        );
+        let (ta, tb) = (
+            a.target_acceleration.expect("ta"),
+            b.target_acceleration.expect("tb"),
+        );
+        // the clean target: x_{t+1} - 2 x_t + x_{t-1} of the shear drift = 0 exactly
+        assert!(tb.iter().all(|x| x.abs() < 1e-6));
+        // with noise: target position shifted by the last noise n_5, so the target
+        // acceleration is -(n_5 - n_4) = minus the last velocity noise, std 1e-3
+        let rms = (ta.iter().map(|x| (x * x) as f64).sum::<f64>() / (64.0 * 2.0)).sqrt();
+        assert!(rms > 5e-4 && rms < 2e-3, "{rms}");
+        let dv: Vec<f32> = (0..128)
+            .map(|k| {
+                a.velocity_history[4 * cap.nodes * 2 + k]
+                    - b.velocity_history[4 * cap.nodes * 2 + k]
+            })
+            .collect();
+        for k in 0..128 {
+            assert!((ta[k] + dv[k]).abs() < 1e-6, "{k}: {} vs {}", ta[k], dv[k]);
+        }
+    }
+}

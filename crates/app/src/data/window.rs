@@ -1,0 +1,334 @@
+//! Training windows, normalisation statistics and the GNS random-walk noise.
+//!
+//! A window is `input_frames` consecutive frames (LagrangeBench: 6, so 5 finite-difference
+//! velocities) plus the next frame as the target. Velocities and accelerations are in
+//! frame units (`x_t - x_{t-1}`, `x_{t+1} - 2 x_t + x_{t-1}`, minimum image along periodic
+//! axes), the units the model predicts in (Sanchez-Gonzalez et al. 2020, sec. 3).
+
+use anyhow::{Result, bail};
+use rand::Rng;
+use rayon::prelude::*;
+
+use mrflow_graphs::PeriodicBox;
+
+use super::{AxisStats, DatasetMeta, Normalisation, Split};
+
+/// One training sample: frames `start .. start + input_frames` of sequence `sequence` as
+/// input, frame `start + input_frames` as the target.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Window {
+    /// Index of the sequence in its split.
+    pub sequence: usize,
+    /// First input frame.
+    pub start: usize,
+}
+
+/// Every window of a split, in order.
+///
+/// # Errors
+/// When `input_frames < 2` (no velocity) or no sequence is long enough.
+pub fn windows(split: &Split, input_frames: usize) -> Result<Vec<Window>> {
+    if input_frames < 2 {
+        bail!("input_frames must be at least 2 (one velocity), got {input_frames}");
+    }
+    let mut out = Vec::new();
+    for (k, s) in split.sequences.iter().enumerate() {
+        for start in 0..(s.n_frames.saturating_sub(input_frames)) {
+            out.push(Window { sequence: k, start });
+        }
+    }
+    if out.is_empty() {
+        let longest = split
+            .sequences
+            .iter()
+            .map(|s| s.n_frames)
+            .max()
+            .unwrap_or(0);
+        bail!(
+            "no sequence is long enough for a window of {input_frames} input frames and a \
+             target: the longest has {longest} frames, {} are needed",
+            input_frames + 1
+        );
+    }
+    Ok(out)
+}
+
+/// The dataset's box.
+///
+/// # Errors
+/// When the bounds do not make a valid box.
+pub fn periodic_box(meta: &DatasetMeta) -> Result<PeriodicBox> {
+    let lo = meta.bounds.iter().map(|b| b[0]).collect();
+    let hi = meta.bounds.iter().map(|b| b[1]).collect();
+    Ok(PeriodicBox::new(lo, hi, meta.periodic.clone())?)
+}
+
+/// Running mean and second moment per axis (Chan et al.'s parallel update), f64.
+#[derive(Clone, Debug)]
+struct Moments {
+    n: f64,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+}
+
+impl Moments {
+    fn new(dim: usize) -> Self {
+        Self {
+            n: 0.0,
+            mean: vec![0.0; dim],
+            m2: vec![0.0; dim],
+        }
+    }
+
+    fn push(&mut self, x: &[f64]) {
+        self.n += 1.0;
+        for (a, &v) in x.iter().enumerate() {
+            let d = v - self.mean[a];
+            self.mean[a] += d / self.n;
+            self.m2[a] += d * (v - self.mean[a]);
+        }
+    }
+
+    fn merge(mut self, o: Self) -> Self {
+        if o.n == 0.0 {
+            return self;
+        }
+        if self.n == 0.0 {
+            return o;
+        }
+        let n = self.n + o.n;
+        for a in 0..self.mean.len() {
+            let d = o.mean[a] - self.mean[a];
+            self.m2[a] += o.m2[a] + d * d * self.n * o.n / n;
+            self.mean[a] += d * o.n / n;
+        }
+        self.n = n;
+        self
+    }
+
+    fn stats(&self) -> AxisStats {
+        AxisStats {
+            mean: self.mean.clone(),
+            std: self
+                .m2
+                .iter()
+                .map(|m| (m / self.n.max(1.0)).sqrt())
+                .collect(),
+        }
+    }
+}
+
+/// Velocity and acceleration statistics of a split (frame units, minimum image), over
+/// every particle and frame.
+///
+/// # Errors
+/// When no sequence has three frames (no acceleration) or the box is invalid.
+pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation> {
+    let bx = periodic_box(meta)?;
+    let dim = meta.dim;
+    let per_frame: Vec<(Moments, Moments)> = split
+        .sequences
+        .iter()
+        .flat_map(|s| (1..s.n_frames.saturating_sub(1)).map(move |t| (s, t)))
+        .collect::<Vec<_>>()
+        .par_iter()
+        .map(|&(s, t)| {
+            let mut vel = Moments::new(dim);
+            let mut acc = Moments::new(dim);
+            let (p0, p1, p2) = (s.frame(t - 1, dim), s.frame(t, dim), s.frame(t + 1, dim));
+            let mut a = vec![0.0; dim];
+            let mut b = vec![0.0; dim];
+            let mut v_in = vec![0.0; dim];
+            let mut v_out = vec![0.0; dim];
+            for i in 0..s.n_particles {
+                let r = i * dim..(i + 1) * dim;
+                displacement(
+                    &bx,
+                    &p1[r.clone()],
+                    &p0[r.clone()],
+                    &mut a,
+                    &mut b,
+                    &mut v_in,
+                );
+                displacement(&bx, &p2[r.clone()], &p1[r], &mut a, &mut b, &mut v_out);
+                if t == 1 {
+                    vel.push(&v_in);
+                }
+                vel.push(&v_out);
+                let acc_i: Vec<f64> = v_out.iter().zip(&v_in).map(|(o, i)| o - i).collect();
+                acc.push(&acc_i);
+            }
+            (vel, acc)
+        })
+        .collect();
+    if per_frame.is_empty() {
+        bail!("statistics need a sequence with at least 3 frames");
+    }
+    let (vel, acc) = per_frame.into_iter().fold(
+        (Moments::new(dim), Moments::new(dim)),
+        |(v, a), (v2, a2)| (v.merge(v2), a.merge(a2)),
+    );
+    Ok(Normalisation {
+        velocity: vel.stats(),
+        acceleration: acc.stats(),
+    })
+}
+
+fn displacement(
+    bx: &PeriodicBox,
+    to: &[f32],
+    from: &[f32],
+    a: &mut [f64],
+    b: &mut [f64],
+    out: &mut [f64],
+) {
+    for (x, v) in a.iter_mut().zip(to) {
+        *x = *v as f64;
+    }
+    for (x, v) in b.iter_mut().zip(from) {
+        *x = *v as f64;
+    }
+    bx.displacement(a, b, out);
+}
+
+/// GNS random-walk noise on a window's positions `[t, n, dim]` (Sanchez-Gonzalez et al.
+/// 2020, sec. 4.1 "Training noise", `get_random_walk_noise_for_position_sequence`;
+/// LagrangeBench `noise_std`): the velocity noise is a random walk over the `t - 1`
+/// velocities with steps of standard deviation `std / sqrt(t - 1)`, so the last velocity's
+/// noise has standard deviation `std`; the position noise is its running sum, zero at the
+/// oldest frame. Returns the position noise `[t, n, dim]`.
+pub fn random_walk_noise<R: Rng>(
+    rng: &mut R,
+    t: usize,
+    n: usize,
+    dim: usize,
+    std: f64,
+) -> Vec<f32> {
+    let len = n * dim;
+    let mut noise = vec![0.0f32; t * len];
+    if std <= 0.0 || t < 2 {
+        return noise;
+    }
+    let step = std / ((t - 1) as f64).sqrt();
+    let mut velocity = vec![0.0f64; len];
+    let mut position = vec![0.0f64; len];
+    for f in 1..t {
+        for k in 0..len {
+            velocity[k] += step * standard_normal(rng);
+            position[k] += velocity[k];
+            noise[f * len + k] = position[k] as f32;
+        }
+    }
+    noise
+}
+
+/// One standard normal sample (Box-Muller).
+pub fn standard_normal<R: Rng>(rng: &mut R) -> f64 {
+    // 1 - u lies in (0, 1], so the logarithm is finite.
+    let u: f64 = 1.0 - rng.random::<f64>();
+    let v: f64 = rng.random::<f64>();
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Sequence;
+    use rand::SeedableRng;
+
+    fn meta(periodic: bool) -> DatasetMeta {
+        DatasetMeta {
+            dim: 2,
+            bounds: vec![[0.0, 1.0], [0.0, 1.0]],
+            periodic: vec![periodic, periodic],
+            dt: 0.1,
+            dx: 0.1,
+            connectivity_radius: 0.15,
+            external_force: None,
+            stats: None,
+        }
+    }
+
+    /// One particle moving with constant acceleration a per frame^2 from x0, v0.
+    fn ballistic(x0: f32, v0: f32, a: f32, frames: usize) -> Sequence {
+        let positions = (0..frames)
+            .flat_map(|t| {
+                let t = t as f32;
+                [(x0 + v0 * t + 0.5 * a * t * t).rem_euclid(1.0), 0.5]
+            })
+            .collect();
+        Sequence {
+            positions,
+            particle_type: vec![0],
+            n_frames: frames,
+            n_particles: 1,
+        }
+    }
+
+    #[test]
+    fn windows_need_input_plus_target() {
+        let split = Split {
+            sequences: vec![ballistic(0.1, 0.01, 0.0, 8), ballistic(0.1, 0.01, 0.0, 3)],
+        };
+        let w = windows(&split, 6).expect("windows");
+        // 8 frames: starts 0 and 1 (frames 0..6 + target 6; 1..7 + target 7)
+        assert_eq!(
+            w,
+            vec![
+                Window {
+                    sequence: 0,
+                    start: 0
+                },
+                Window {
+                    sequence: 0,
+                    start: 1
+                }
+            ]
+        );
+        assert!(windows(&split, 8).is_err());
+        assert!(windows(&split, 1).is_err());
+    }
+
+    #[test]
+    fn statistics_of_a_ballistic_particle_cross_the_periodic_face() {
+        // v_t = v0 + a (t - 1/2) ... x_t - x_{t-1} = v0 + a (t - 1/2), a constant acceleration
+        let (v0, a) = (0.07f32, 0.004f32);
+        let split = Split {
+            sequences: vec![ballistic(0.8, v0, a, 21)],
+        };
+        let s = statistics(&meta(true), &split).expect("stats");
+        // velocities v0 + a (t - 1/2), t = 1..20: mean v0 + 10 a, std a * sqrt((20^2 - 1) / 12)
+        let mean = (v0 + 10.0 * a) as f64;
+        let std = a as f64 * ((400.0 - 1.0) / 12.0f64).sqrt();
+        assert!((s.velocity.mean[0] - mean).abs() < 1e-5, "{:?}", s.velocity);
+        assert!((s.velocity.std[0] - std).abs() < 1e-5, "{:?}", s.velocity);
+        assert!(s.velocity.mean[1].abs() < 1e-12);
+        assert!(
+            (s.acceleration.mean[0] - a as f64).abs() < 1e-5,
+            "{:?}",
+            s.acceleration
+        );
+        assert!(s.acceleration.std[0] < 1e-5);
+    }
+
+    #[test]
+    fn random_walk_noise_has_the_stated_last_step_std() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (t, n) = (6, 20_000);
+        let noise = random_walk_noise(&mut rng, t, n, 1, 3e-4);
+        assert!(noise[..n].iter().all(|&x| x == 0.0));
+        // last velocity noise p_5 - p_4 = sum of 5 steps of sigma / sqrt(5): std sigma;
+        // the first velocity's noise p_1 - p_0: one step, std sigma / sqrt(5)
+        let lv: Vec<f64> = (0..n)
+            .map(|i| (noise[5 * n + i] - noise[4 * n + i]) as f64)
+            .collect();
+        let fv: Vec<f64> = (0..n).map(|i| noise[n + i] as f64).collect();
+        let sd = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+        assert!((sd(&lv) / 3e-4 - 1.0).abs() < 0.03, "{}", sd(&lv));
+        assert!(
+            (sd(&fv) / (3e-4 / 5f64.sqrt()) - 1.0).abs() < 0.03,
+            "{}",
+            sd(&fv)
+        );
+    }
+}
