@@ -208,7 +208,7 @@ fn progress_bar(sim: &Simulation, show: bool) -> ProgressBar {
 }
 
 /// A progress bar of `len` `unit`s, hidden unless `show`.
-fn styled_bar(show: bool, len: u64, unit: &str) -> ProgressBar {
+pub(crate) fn styled_bar(show: bool, len: u64, unit: &str) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
     }

@@ -1,0 +1,80 @@
+//! `rollout RUN --split test --out DIR`: roll a trained model out and measure it.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Parser;
+
+use mrflow_app::data::SplitName;
+use mrflow_app::device::DeviceArg;
+use mrflow_app::rollout::{RolloutOptions, rollout_run};
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SplitArg {
+    Train,
+    Valid,
+    Test,
+}
+
+/// Roll a trained graph network simulator out on a dataset split.
+#[derive(Parser)]
+#[command(version)]
+struct Args {
+    /// Run directory written by `train`.
+    run: PathBuf,
+    /// Split to roll out on.
+    #[arg(long, value_enum, default_value = "test")]
+    split: SplitArg,
+    /// Steps per trajectory (default: the whole ground truth).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Trajectories of the split to roll out.
+    #[arg(long, default_value_t = 1)]
+    trajectories: usize,
+    /// Output directory (metrics.json, predictions.npz, pictures).
+    #[arg(long)]
+    out: PathBuf,
+    /// Weights file (default: the run's last checkpoint).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Device.
+    #[arg(long, value_enum, default_value = "flex")]
+    device: DeviceArg,
+    /// No pictures and no progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() -> Result<()> {
+    mrflow_app::init_logging();
+    let args = Args::parse();
+    let device = args.device.device()?;
+    let split = match args.split {
+        SplitArg::Train => SplitName::Train,
+        SplitArg::Valid => SplitName::Valid,
+        SplitArg::Test => SplitName::Test,
+    };
+    let report = rollout_run(&RolloutOptions {
+        run: &args.run,
+        split,
+        steps: args.steps,
+        trajectories: args.trajectories,
+        out: &args.out,
+        device: &device,
+        weights: args.weights,
+        pictures: !args.quiet,
+    })?;
+    println!(
+        "{} split: MSE5 {:.3e}  MSE20 {:.3e}  MSE_all {:.3e}  Ekin MSE {:.3e}  Sinkhorn {:.3e}  \
+         constant-velocity MSE20 {:.3e}  {:.1} ms/step",
+        split.as_str(),
+        report.mse5,
+        report.mse20,
+        report.mse_all,
+        report.ekin_mse,
+        report.sinkhorn,
+        report.baseline_mse20,
+        report.ms_per_step
+    );
+    Ok(())
+}

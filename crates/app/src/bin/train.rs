@@ -1,0 +1,77 @@
+//! `train CONFIG.yaml --out RUN` (or `train --resume RUN`): train a learned simulator
+//! into a self-contained run directory.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+
+use mrflow_app::device::DeviceArg;
+use mrflow_app::train::{CONFIG_YAML, RunConfig, TrainOptions, train};
+
+/// Train a graph network simulator on a dataset.
+#[derive(Parser)]
+#[command(version)]
+struct Args {
+    /// Run configuration (YAML), e.g. configs/train/gns_rpf2d.yaml; not needed with --resume.
+    config: Option<PathBuf>,
+    /// Run directory to write (with --resume: the run to continue).
+    #[arg(long)]
+    out: PathBuf,
+    /// Continue the interrupted run in --out (reads its config.yaml).
+    #[arg(long)]
+    resume: bool,
+    /// Device.
+    #[arg(long, value_enum, default_value = "flex")]
+    device: DeviceArg,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Stop after this many steps (resumable with --resume).
+    #[arg(long)]
+    max_steps: Option<u64>,
+}
+
+fn main() -> Result<()> {
+    mrflow_app::init_logging();
+    let args = Args::parse();
+    let cfg = match (&args.config, args.resume) {
+        (_, true) => RunConfig::load(&args.out.join(CONFIG_YAML))?,
+        (Some(c), false) => RunConfig::load(c)?,
+        (None, false) => bail!("give a run configuration, or --resume to continue --out"),
+    };
+    let device = args.device.device()?;
+    let interrupt = Arc::new(AtomicBool::new(false));
+    let flag = interrupt.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .context("installing the Ctrl-C handler")?;
+    let summary = train(
+        &cfg,
+        &TrainOptions {
+            run: &args.out,
+            resume: args.resume,
+            device: &device,
+            interrupt,
+            progress: !args.quiet,
+            max_steps: args.max_steps,
+        },
+    )?;
+    tracing::info!(
+        step = summary.step,
+        first_loss = summary.first_loss,
+        last_loss = summary.last_loss,
+        steps_per_s = format!("{:.3}", summary.steps_per_second),
+        "done"
+    );
+    if summary.interrupted {
+        eprintln!(
+            "stopped at step {}; continue with: train --out {} --resume",
+            summary.step,
+            args.out.display()
+        );
+        std::process::exit(130);
+    }
+    Ok(())
+}

@@ -1,0 +1,419 @@
+//! Rolling a trained model out on a dataset split and measuring it against the ground
+//! truth (LagrangeBench's metrics: position MSE averaged over the first 5, 20 and all
+//! steps, kinetic-energy MSE, Sinkhorn distance), with the predicted trajectories and
+//! pictures written into an output directory.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::*;
+use ndarray::{Array1, Array3};
+use ndarray_npy::NpzWriter;
+use serde::Serialize;
+
+use crate::data::{LearnDataset, Sequence, Split, SplitName};
+use crate::dataset::write_atomic;
+use crate::metrics::{
+    Epsilon, MinImageBox, SinkhornOptions, kinetic_energy, lagrangebench_ekin_mass, position_mse,
+    sinkhorn_divergence,
+};
+use crate::model::LearnedSimulator;
+use crate::plot::{LinePlot, Mark, ParticlePlot, Series, line_plot, panels};
+use crate::train::{CONFIG_YAML, RunConfig, last_checkpoint, load_dataset};
+
+/// Sinkhorn distances are computed at this many evenly spaced steps of a rollout (each
+/// costs about a second at 3,200 particles).
+pub const SINKHORN_SAMPLES: usize = 5;
+
+/// Options of [`rollout_run`].
+pub struct RolloutOptions<'a> {
+    /// The run directory `train` wrote.
+    pub run: &'a Path,
+    /// The split to roll out on.
+    pub split: SplitName,
+    /// Steps per trajectory (`None`: as many as the ground truth has).
+    pub steps: Option<usize>,
+    /// Trajectories of the split to roll out (from the first).
+    pub trajectories: usize,
+    /// Output directory.
+    pub out: &'a Path,
+    /// Device.
+    pub device: &'a Device,
+    /// Weights to use (`None`: the run's last checkpoint).
+    pub weights: Option<PathBuf>,
+    /// Draw the pictures.
+    pub pictures: bool,
+}
+
+/// Metrics of one rolled-out trajectory.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrajectoryReport {
+    /// Index in the split.
+    pub trajectory: usize,
+    /// Steps rolled out.
+    pub steps: usize,
+    /// Position MSE per step (length^2).
+    pub mse_per_step: Vec<f64>,
+    /// Mean over the first 5 steps.
+    pub mse5: f64,
+    /// Mean over the first 20 steps.
+    pub mse20: f64,
+    /// Mean over all steps.
+    pub mse_all: f64,
+    /// Kinetic-energy MSE over the steps (see [`crate::metrics::kinetic_energy`]).
+    pub ekin_mse: f64,
+    /// `(step, Sinkhorn divergence)` at evenly spaced steps.
+    pub sinkhorn: Vec<(usize, f64)>,
+    /// The same for a constant-velocity extrapolation: a baseline any model must beat.
+    pub baseline_mse20: f64,
+    /// Wall milliseconds per rollout step (graph build + forward + integration).
+    pub ms_per_step: f64,
+}
+
+/// Metrics of a rollout invocation (`metrics.json`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RolloutReport {
+    /// The split.
+    pub split: SplitName,
+    /// Per trajectory.
+    pub trajectories: Vec<TrajectoryReport>,
+    /// Means over trajectories.
+    pub mse5: f64,
+    /// See `mse5`.
+    pub mse20: f64,
+    /// See `mse5`.
+    pub mse_all: f64,
+    /// See `mse5`.
+    pub ekin_mse: f64,
+    /// Mean Sinkhorn divergence over trajectories and sampled steps.
+    pub sinkhorn: f64,
+    /// Constant-velocity baseline MSE20, mean over trajectories.
+    pub baseline_mse20: f64,
+    /// Mean milliseconds per step.
+    pub ms_per_step: f64,
+}
+
+fn mean(v: impl IntoIterator<Item = f64>) -> f64 {
+    let (s, n) = v
+        .into_iter()
+        .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+fn horizon(mse: &[f64], k: usize) -> f64 {
+    mean(mse[..k.min(mse.len())].iter().copied())
+}
+
+/// Constant-velocity extrapolation of `history` (`[t, n, dim]`): `steps` frames.
+pub fn constant_velocity(
+    history: &[f32],
+    n: usize,
+    dim: usize,
+    steps: usize,
+    bx: &mrflow_graphs::PeriodicBox,
+) -> Vec<f32> {
+    let len = n * dim;
+    let t = history.len() / len;
+    let last = &history[(t - 1) * len..];
+    let prev = &history[(t - 2) * len..(t - 1) * len];
+    let mut v = vec![0.0f64; len];
+    let (mut a, mut b, mut d) = (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
+    for i in 0..n {
+        for k in 0..dim {
+            a[k] = last[i * dim + k] as f64;
+            b[k] = prev[i * dim + k] as f64;
+        }
+        bx.displacement(&a, &b, &mut d);
+        v[i * dim..(i + 1) * dim].copy_from_slice(&d);
+    }
+    let mut out = Vec::with_capacity(steps * len);
+    let mut x: Vec<f64> = last.iter().map(|&p| p as f64).collect();
+    for _ in 0..steps {
+        for i in 0..n {
+            for k in 0..dim {
+                x[i * dim + k] += v[i * dim + k];
+            }
+            bx.wrap(&mut x[i * dim..(i + 1) * dim]);
+        }
+        out.extend(x.iter().map(|&p| p as f32));
+    }
+    out
+}
+
+/// Metrics of a predicted trajectory `[steps, n, dim]` against the truth
+/// `[steps, n, dim]`; `last_input` is the frame before the first prediction (for the
+/// first step's velocity).
+fn measure(
+    ds: &LearnDataset,
+    pred: &[f32],
+    truth: &[f32],
+    last_input: &[f32],
+    n: usize,
+    sinkhorn_steps: &[usize],
+) -> Result<(Vec<f64>, f64, Vec<(usize, f64)>)> {
+    let meta = &ds.meta;
+    let dim = meta.dim;
+    let len = n * dim;
+    let steps = pred.len() / len;
+    let lo: Vec<f64> = meta.bounds.iter().map(|b| b[0]).collect();
+    let hi: Vec<f64> = meta.bounds.iter().map(|b| b[1]).collect();
+    let bx = MinImageBox::new(&lo, &hi, &meta.periodic)?;
+    let frame = |v: &'_ [f32], k: usize| -> Vec<f32> { v[k * len..(k + 1) * len].to_vec() };
+    let mut mse = Vec::with_capacity(steps);
+    let mut ekin_sq = 0.0;
+    let mass = lagrangebench_ekin_mass(meta.dx, dim);
+    let masses = vec![mass; n];
+    for k in 0..steps {
+        let (p, t) = (frame(pred, k), frame(truth, k));
+        mse.push(position_mse(&p, &t, &bx, None)?);
+        let (pp, tp) = if k == 0 {
+            (last_input.to_vec(), last_input.to_vec())
+        } else {
+            (frame(pred, k - 1), frame(truth, k - 1))
+        };
+        let e_pred = kinetic_energy(&pp, &p, meta.dt, &bx, None, Some(&masses))?;
+        let e_true = kinetic_energy(&tp, &t, meta.dt, &bx, None, Some(&masses))?;
+        ekin_sq += (e_pred - e_true).powi(2);
+    }
+    let options = SinkhornOptions {
+        epsilon: Epsilon::RelativeToMeanCost(crate::metrics::OTT_DEFAULT_RELATIVE_EPSILON),
+        ..SinkhornOptions::default()
+    };
+    let sinkhorn = sinkhorn_steps
+        .iter()
+        .map(|&k| {
+            let d = sinkhorn_divergence(&frame(pred, k), &frame(truth, k), &bx, &options)?;
+            Ok((k, d.divergence))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((mse, ekin_sq / steps.max(1) as f64, sinkhorn))
+}
+
+/// Rolls a run's model out on a split and writes `metrics.json`, `predictions.npz`
+/// (`predicted`, `truth` `[T, N, dim]` per trajectory as `predicted_<k>`, `truth_<k>`) and,
+/// when asked, `error.png` and `snapshots_<k>.png` into `opts.out`.
+///
+/// # Errors
+/// When the run directory or the dataset cannot be read, the split has no trajectory long
+/// enough, or a rollout produces a non-finite position (with the step).
+pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
+    let cfg = RunConfig::load(&opts.run.join(CONFIG_YAML))?;
+    let weights = match &opts.weights {
+        Some(w) => w.clone(),
+        None => match last_checkpoint(opts.run)? {
+            Some((_, w)) => w,
+            None => bail!("{} holds no checkpoint yet", opts.run.display()),
+        },
+    };
+    let sim = LearnedSimulator::load(opts.run, &weights, opts.device)?;
+    let ds = load_dataset(&cfg.data.source, cfg.data.input_frames)?;
+    let split: &Split = ds.split(opts.split);
+    let t = sim.spec.input_frames;
+    let dim = ds.meta.dim;
+    let chosen: Vec<(usize, &Sequence)> = split
+        .sequences
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.n_frames > t)
+        .take(opts.trajectories.max(1))
+        .collect();
+    if chosen.is_empty() {
+        bail!(
+            "the {} split has no trajectory with more than {t} frames",
+            opts.split.as_str()
+        );
+    }
+    std::fs::create_dir_all(opts.out)
+        .with_context(|| format!("creating {}", opts.out.display()))?;
+    let mut reports = Vec::new();
+    let mut arrays: Vec<(String, Array3<f32>)> = Vec::new();
+    for (k, seq) in chosen {
+        let n = seq.n_particles;
+        let len = n * dim;
+        let steps = opts.steps.unwrap_or(usize::MAX).min(seq.n_frames - t);
+        let history = &seq.positions[..t * len];
+        let bar = crate::simulate::styled_bar(opts.pictures, steps as u64, "steps");
+        let start = Instant::now();
+        let pred = sim
+            .rollout(history, &seq.particle_type, steps, opts.device, |s| {
+                bar.set_position(s as u64 + 1)
+            })
+            .with_context(|| format!("trajectory {k} of the {} split", opts.split.as_str()))?;
+        let ms = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
+        bar.finish_and_clear();
+        let truth = &seq.positions[t * len..(t + steps) * len];
+        let samples: Vec<usize> = (1..=SINKHORN_SAMPLES.min(steps))
+            .map(|j| (j * steps).div_ceil(SINKHORN_SAMPLES.min(steps)) - 1)
+            .collect();
+        let last_input = &history[(t - 1) * len..];
+        let (mse, ekin_mse, sinkhorn) = measure(&ds, &pred, truth, last_input, n, &samples)?;
+        let base = constant_velocity(history, n, dim, steps.min(20), sim.periodic_box());
+        let (base_mse, _, _) = measure(
+            &ds,
+            &base,
+            &truth[..steps.min(20) * len],
+            last_input,
+            n,
+            &[],
+        )?;
+        reports.push(TrajectoryReport {
+            trajectory: k,
+            steps,
+            mse5: horizon(&mse, 5),
+            mse20: horizon(&mse, 20),
+            mse_all: horizon(&mse, mse.len()),
+            mse_per_step: mse,
+            ekin_mse,
+            sinkhorn,
+            baseline_mse20: horizon(&base_mse, 20),
+            ms_per_step: ms,
+        });
+        let shape = (steps, n, dim);
+        arrays.push((
+            format!("predicted_{k}"),
+            Array3::from_shape_vec(shape, pred.clone())?,
+        ));
+        arrays.push((
+            format!("truth_{k}"),
+            Array3::from_shape_vec(shape, truth.to_vec())?,
+        ));
+        if opts.pictures {
+            snapshots(
+                &opts.out.join(format!("snapshots_{k}.png")),
+                &ds,
+                &pred,
+                truth,
+                n,
+                steps,
+            )?;
+        }
+    }
+    let report = RolloutReport {
+        split: opts.split,
+        mse5: mean(reports.iter().map(|r| r.mse5)),
+        mse20: mean(reports.iter().map(|r| r.mse20)),
+        mse_all: mean(reports.iter().map(|r| r.mse_all)),
+        ekin_mse: mean(reports.iter().map(|r| r.ekin_mse)),
+        sinkhorn: mean(reports.iter().flat_map(|r| r.sinkhorn.iter().map(|s| s.1))),
+        baseline_mse20: mean(reports.iter().map(|r| r.baseline_mse20)),
+        ms_per_step: mean(reports.iter().map(|r| r.ms_per_step)),
+        trajectories: reports,
+    };
+    let npz = opts.out.join("predictions.npz");
+    write_atomic(&npz, |w| {
+        let mut z = NpzWriter::new_compressed(w);
+        for (name, a) in &arrays {
+            z.add_array(name.as_str(), a)?;
+        }
+        let types: Vec<i32> = split.sequences[0].particle_type.clone();
+        z.add_array("particle_type", &Array1::from(types))?;
+        z.finish()?;
+        Ok(())
+    })?;
+    let json = serde_json::to_string_pretty(&report)?;
+    write_atomic(&opts.out.join("metrics.json"), |w| {
+        Ok(w.write_all(json.as_bytes())?)
+    })?;
+    if opts.pictures {
+        error_plot(&opts.out.join("error.png"), &report)?;
+    }
+    Ok(report)
+}
+
+fn error_plot(path: &Path, report: &RolloutReport) -> Result<()> {
+    let series: Vec<Series> = report
+        .trajectories
+        .iter()
+        .map(|r| Series {
+            label: format!("trajectory {}", r.trajectory),
+            points: r
+                .mse_per_step
+                .iter()
+                .enumerate()
+                .map(|(s, &m)| ((s + 1) as f64, m))
+                .collect(),
+            mark: Mark::Line,
+            colour: None,
+        })
+        .collect();
+    line_plot(
+        path,
+        &LinePlot {
+            title: "rollout position error",
+            x_label: "rollout step",
+            y_label: "position MSE [length^2]",
+            log_y: true,
+            series: &series,
+        },
+    )?;
+    Ok(())
+}
+
+/// Ground truth and prediction side by side at three steps, coloured by speed.
+fn snapshots(
+    path: &Path,
+    ds: &LearnDataset,
+    pred: &[f32],
+    truth: &[f32],
+    n: usize,
+    steps: usize,
+) -> Result<()> {
+    let meta = &ds.meta;
+    if meta.dim != 2 {
+        return Ok(());
+    }
+    let len = n * 2;
+    let picks: Vec<usize> = [0, steps / 2, steps - 1].into_iter().collect();
+    let mut data: Vec<(String, Vec<[f64; 2]>, Vec<f64>)> = Vec::new();
+    for &k in &picks {
+        for (name, v) in [("truth", truth), ("prediction", pred)] {
+            let x = &v[k * len..(k + 1) * len];
+            let prev = if k == 0 {
+                x
+            } else {
+                &v[(k - 1) * len..k * len]
+            };
+            let pos: Vec<[f64; 2]> = x
+                .chunks_exact(2)
+                .map(|p| [p[0] as f64, p[1] as f64])
+                .collect();
+            let speed: Vec<f64> = x
+                .chunks_exact(2)
+                .zip(prev.chunks_exact(2))
+                .map(|(a, b)| {
+                    let mut d = [0.0; 2];
+                    for ax in 0..2 {
+                        let mut s = (a[ax] - b[ax]) as f64;
+                        if meta.periodic[ax] {
+                            let l = meta.bounds[ax][1] - meta.bounds[ax][0];
+                            s -= l * (s / l).round();
+                        }
+                        d[ax] = s;
+                    }
+                    (d[0] * d[0] + d[1] * d[1]).sqrt() / meta.dt
+                })
+                .collect();
+            data.push((format!("{name}, step {}", k + 1), pos, speed));
+        }
+    }
+    let plots: Vec<ParticlePlot> = data
+        .iter()
+        .map(|(title, pos, speed)| ParticlePlot {
+            title,
+            positions: pos,
+            values: speed,
+            value_label: "speed [length/time]",
+            x_range: (meta.bounds[0][0], meta.bounds[0][1]),
+            y_range: (meta.bounds[1][0], meta.bounds[1][1]),
+        })
+        .collect();
+    panels(
+        path,
+        "ground truth (left) and prediction (right)",
+        &plots,
+        None,
+    )?;
+    Ok(())
+}

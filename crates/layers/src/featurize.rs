@@ -1,0 +1,409 @@
+//! Input features of the graph network simulator, only those a scene needs
+//! (Sanchez-Gonzalez et al. 2020, sec. 3; LagrangeBench's GNS featurizer).
+//!
+//! Nodes: the normalised velocity history (always); a one-hot particle type when the
+//! dataset has more than one type; a one-hot resolution when the scene is multi-resolution;
+//! the external force when the scene has one; the clipped distances to the box's faces
+//! along open (non-periodic) axes only, i.e. only when the scene has walls. Edges: the
+//! minimum-image displacement `(x_s - x_r) / R` and its norm. Velocities and displacements
+//! are differences, so the features are invariant under translation; those built from
+//! distances are invariant under rotation as well.
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use mrflow_graphs::GraphsTuple;
+
+/// Which features to build, decided from the dataset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Features {
+    /// Spatial dimension.
+    pub dim: usize,
+    /// Velocities in the history (input frames - 1; LagrangeBench: 5).
+    pub n_velocities: usize,
+    /// Particle types; a one-hot type feature is added when more than one.
+    pub n_particle_types: usize,
+    /// Multi-resolution: a one-hot fine/coarse feature.
+    pub resolution: bool,
+    /// The scene has an external force: it is a node feature.
+    pub external_force: bool,
+    /// `[lo, hi]` per axis.
+    pub bounds: Vec<[f64; 2]>,
+    /// Periodic axes; the others are walls and get distance features.
+    pub periodic: Vec<bool>,
+    /// Connectivity radius `R` (length units).
+    pub radius: f64,
+}
+
+impl Features {
+    fn open_axes(&self) -> Vec<usize> {
+        (0..self.dim).filter(|&a| !self.periodic[a]).collect()
+    }
+
+    /// Width of the node features.
+    pub fn node_width(&self) -> usize {
+        let mut w = self.n_velocities * self.dim;
+        if self.n_particle_types > 1 {
+            w += self.n_particle_types;
+        }
+        if self.resolution {
+            w += 2;
+        }
+        if self.external_force {
+            w += self.dim;
+        }
+        w + 2 * self.open_axes().len()
+    }
+
+    /// Width of the edge features: displacement and distance.
+    pub fn edge_width(&self) -> usize {
+        self.dim + 1
+    }
+}
+
+/// Per-axis affine normalisation of velocities and accelerations (frame units), with the
+/// standard deviations combined with the training noise as LagrangeBench does
+/// (`std = sqrt(std_data^2 + noise^2)`), so noisy inputs stay of order one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normaliser {
+    /// Velocity mean per axis.
+    pub velocity_mean: Vec<f64>,
+    /// Velocity standard deviation per axis (noise included).
+    pub velocity_std: Vec<f64>,
+    /// Acceleration mean per axis.
+    pub acceleration_mean: Vec<f64>,
+    /// Acceleration standard deviation per axis (noise included).
+    pub acceleration_std: Vec<f64>,
+}
+
+impl Normaliser {
+    /// From dataset statistics and the noise standard deviation.
+    pub fn new(velocity: (&[f64], &[f64]), acceleration: (&[f64], &[f64]), noise_std: f64) -> Self {
+        let combine = |s: &[f64]| -> Vec<f64> {
+            s.iter()
+                .map(|x| {
+                    (x * x + noise_std * noise_std)
+                        .sqrt()
+                        .max(f64::MIN_POSITIVE)
+                })
+                .collect()
+        };
+        Self {
+            velocity_mean: velocity.0.to_vec(),
+            velocity_std: combine(velocity.1),
+            acceleration_mean: acceleration.0.to_vec(),
+            acceleration_std: combine(acceleration.1),
+        }
+    }
+
+    fn row(v: &[f64], device: &Device) -> Tensor<2> {
+        let data: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+        Tensor::from_data(TensorData::new(data, [1, v.len()]), device)
+    }
+
+    /// Normalised acceleration `(a - mean) / std`.
+    ///
+    /// # Shapes
+    /// `[n, dim] -> [n, dim]`.
+    pub fn normalise_acceleration(&self, a: Tensor<2>) -> Tensor<2> {
+        let device = a.device();
+        (a - Self::row(&self.acceleration_mean, &device))
+            / Self::row(&self.acceleration_std, &device)
+    }
+
+    /// Acceleration from its normalised form, `a * std + mean`.
+    ///
+    /// # Shapes
+    /// `[n, dim] -> [n, dim]`.
+    pub fn denormalise_acceleration(&self, a: Tensor<2>) -> Tensor<2> {
+        let device = a.device();
+        a * Self::row(&self.acceleration_std, &device) + Self::row(&self.acceleration_mean, &device)
+    }
+}
+
+impl Features {
+    /// Node features.
+    ///
+    /// # Shapes
+    /// `g.velocity_history [t - 1, nodes, dim]` -> `[nodes, node_width]`.
+    ///
+    /// # Panics
+    /// When the graph's history or force disagree with these features (a programming
+    /// error: the features are decided from the same dataset).
+    pub fn nodes(&self, g: &GraphsTuple, norm: &Normaliser) -> Tensor<2> {
+        let [t1, n, d] = g.velocity_history.dims();
+        assert!(
+            t1 == self.n_velocities && d == self.dim,
+            "graph has {t1} velocities in {d}D, features expect {} in {}D",
+            self.n_velocities,
+            self.dim
+        );
+        let device = g.velocity_history.device();
+        let mean = Normaliser::row(&norm.velocity_mean, &device).reshape([1, 1, d]);
+        let std = Normaliser::row(&norm.velocity_std, &device).reshape([1, 1, d]);
+        let v = (g.velocity_history.clone() - mean) / std; // [t-1, n, d]
+        let mut parts = vec![v.swap_dims(0, 1).reshape([n, t1 * d])]; // [n, (t-1) d]
+        if self.n_particle_types > 1 {
+            let types = g.particle_type.clone();
+            let onehot: Vec<Tensor<2>> = (0..self.n_particle_types)
+                .map(|k| types.clone().equal_elem(k as i64).float().reshape([n, 1]))
+                .collect();
+            parts.push(Tensor::cat(onehot, 1));
+        }
+        if self.resolution {
+            let c = g.is_coarse.clone().reshape([n, 1]);
+            parts.push(Tensor::cat(vec![c.clone().neg() + 1.0, c], 1));
+        }
+        if self.external_force {
+            parts.push(
+                g.force
+                    .clone()
+                    .expect("the scene has an external force: the graph must carry it"),
+            );
+        }
+        let open = self.open_axes();
+        if !open.is_empty() {
+            let x = g.current_position(); // [n, d]
+            for &a in &open {
+                let xa = x.clone().slice(s![.., a..a + 1]); // [n, 1]
+                let [lo, hi] = self.bounds[a];
+                let to_lo = ((xa.clone() - lo) / self.radius).clamp(-1.0, 1.0);
+                let to_hi = ((xa.neg() + hi) / self.radius).clamp(-1.0, 1.0);
+                parts.push(to_lo);
+                parts.push(to_hi);
+            }
+        }
+        if parts.len() == 1 {
+            parts.pop().expect("one part")
+        } else {
+            Tensor::cat(parts, 1)
+        }
+    }
+
+    /// Edge features: minimum-image `(x_s - x_r) / R` and its norm.
+    ///
+    /// # Shapes
+    /// `g.position_history [t, nodes, dim]`, `g.senders [edges]` -> `[edges, dim + 1]`.
+    pub fn edges(&self, g: &GraphsTuple) -> Tensor<2> {
+        let x = g.current_position(); // [n, d]
+        let device = x.device();
+        let d = self.dim;
+        let xs = x.clone().select(0, g.senders.clone()); // [e, d]
+        let xr = x.select(0, g.receivers.clone()); // [e, d]
+        let mut disp = xs - xr; // [e, d]
+        if self.periodic.iter().any(|&p| p) {
+            let lengths: Vec<f64> = self
+                .bounds
+                .iter()
+                .zip(&self.periodic)
+                .map(|(b, &p)| if p { b[1] - b[0] } else { 0.0 })
+                .collect();
+            let inv: Vec<f64> = lengths
+                .iter()
+                .map(|&l| if l > 0.0 { 1.0 / l } else { 0.0 })
+                .collect();
+            let l = Normaliser::row(&lengths, &device);
+            let il = Normaliser::row(&inv, &device);
+            disp = disp.clone() - (disp * il).round() * l;
+        }
+        let rel = disp / self.radius; // [e, d]
+        let dist = rel.clone().powi_scalar(2).sum_dim(1).sqrt(); // [e, 1]
+        let _ = d;
+        Tensor::cat(vec![rel, dist], 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrflow_graphs::{Capacity, GraphSample, HostGraph, PeriodicBox};
+
+    fn features(periodic: bool, types: usize, force: bool) -> Features {
+        Features {
+            dim: 2,
+            n_velocities: 2,
+            n_particle_types: types,
+            resolution: false,
+            external_force: force,
+            bounds: vec![[0.0, 1.0], [0.0, 1.0]],
+            periodic: vec![periodic, true],
+            radius: 0.2,
+        }
+    }
+
+    fn norm() -> Normaliser {
+        Normaliser::new(
+            (&[0.0, 0.0], &[0.01, 0.02]),
+            (&[0.0, 0.0], &[0.001, 0.001]),
+            0.0,
+        )
+    }
+
+    fn graph(positions: &[f32], types: &[i32], periodic: bool) -> GraphsTuple {
+        let bx =
+            PeriodicBox::new(vec![0.0, 0.0], vec![1.0, 1.0], vec![periodic, true]).expect("box");
+        let n = types.len();
+        let force: Vec<f32> = (0..n).flat_map(|i| [i as f32, 0.0]).collect();
+        HostGraph::build(
+            &[GraphSample {
+                positions,
+                n_frames: 3,
+                particle_type: types,
+                mass: None,
+                is_coarse: None,
+                target: None,
+                force: Some(&force),
+            }],
+            &bx,
+            0.2,
+            Capacity {
+                nodes: n + 2,
+                edges: 32,
+            },
+        )
+        .expect("graph")
+        .to_device(&Device::flex())
+    }
+
+    fn to_vec(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().try_to_vec().expect("f32")
+    }
+
+    /// Three frames of three particles; particle 0 near the x = 0 face.
+    fn frames(shift: [f32; 2]) -> Vec<f32> {
+        let base = [[0.05, 0.5], [0.15, 0.55], [0.6, 0.4]];
+        let vel = [[0.01, 0.0], [-0.01, 0.02], [0.0, -0.01]];
+        (0..3)
+            .flat_map(|t| {
+                (0..3).flat_map(move |i| {
+                    [0, 1].map(|a| {
+                        (base[i][a] + vel[i][a] * t as f32 * (1.0 + 0.1 * t as f32) + shift[a])
+                            .rem_euclid(1.0)
+                    })
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn widths_count_only_the_needed_features() {
+        assert_eq!(features(true, 1, false).node_width(), 4);
+        assert_eq!(features(true, 3, false).node_width(), 7);
+        assert_eq!(features(true, 1, true).node_width(), 6);
+        // one open axis: distances to both of its faces
+        assert_eq!(features(false, 1, false).node_width(), 6);
+        assert_eq!(features(true, 1, false).edge_width(), 3);
+    }
+
+    #[test]
+    fn features_are_invariant_under_periodic_translation() {
+        let f = features(true, 2, false);
+        let types = [0, 1, 0];
+        let a = graph(&frames([0.0, 0.0]), &types, true);
+        // a shift that carries particles across both periodic faces
+        let b = graph(&frames([0.93, 0.47]), &types, true);
+        let (na, nb) = (to_vec(f.nodes(&a, &norm())), to_vec(f.nodes(&b, &norm())));
+        for (x, y) in na.iter().zip(&nb) {
+            assert!((x - y).abs() < 1e-3, "{x} vs {y}");
+        }
+        // edges: same pairs in the same order (the search is by position, so compare sorted)
+        let sort = |g: &GraphsTuple, e: Vec<f32>| {
+            let s: Vec<i32> = g
+                .senders
+                .clone()
+                .into_data()
+                .convert::<i32>()
+                .try_to_vec()
+                .expect("i");
+            let r: Vec<i32> = g
+                .receivers
+                .clone()
+                .into_data()
+                .convert::<i32>()
+                .try_to_vec()
+                .expect("i");
+            let mut rows: Vec<(i32, i32, Vec<f32>)> = (0..g.n_edge)
+                .map(|k| (s[k], r[k], e[k * 3..k * 3 + 3].to_vec()))
+                .collect();
+            rows.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+            rows
+        };
+        let (ea, eb) = (sort(&a, to_vec(f.edges(&a))), sort(&b, to_vec(f.edges(&b))));
+        assert_eq!(ea.len(), eb.len());
+        assert!(!ea.is_empty());
+        for (x, y) in ea.iter().zip(&eb) {
+            assert_eq!((x.0, x.1), (y.0, y.1));
+            for (u, v) in x.2.iter().zip(&y.2) {
+                assert!((u - v).abs() < 1e-4, "{u} vs {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn edge_features_are_the_scaled_minimum_image_displacement() {
+        let f = features(true, 1, false);
+        let g = graph(&frames([0.0, 0.0]), &[0, 0, 0], true);
+        let e = to_vec(f.edges(&g));
+        let x: Vec<f32> = g.current_position().into_data().try_to_vec().expect("x");
+        let s: Vec<i32> = g
+            .senders
+            .clone()
+            .into_data()
+            .convert::<i32>()
+            .try_to_vec()
+            .expect("i");
+        let r: Vec<i32> = g
+            .receivers
+            .clone()
+            .into_data()
+            .convert::<i32>()
+            .try_to_vec()
+            .expect("i");
+        for k in 0..g.edge_capacity() {
+            let (si, ri) = (s[k] as usize, r[k] as usize);
+            let mut norm2 = 0.0f32;
+            for a in 0..2 {
+                let mut d = x[si * 2 + a] - x[ri * 2 + a];
+                d -= d.round();
+                assert!((e[k * 3 + a] - d / 0.2).abs() < 1e-5);
+                norm2 += (d / 0.2).powi(2);
+            }
+            assert!((e[k * 3 + 2] - norm2.sqrt()).abs() < 1e-5);
+            if k >= g.n_edge {
+                assert_eq!(&e[k * 3..k * 3 + 3], &[0.0, 0.0, 0.0]);
+            }
+        }
+    }
+
+    #[test]
+    fn walls_and_force_appear_only_when_the_scene_has_them() {
+        let f = features(false, 1, true);
+        let g = graph(&frames([0.0, 0.0]), &[0, 0, 0], false);
+        let nodes = to_vec(f.nodes(&g, &norm()));
+        let w = f.node_width();
+        // columns: 4 velocity, 2 force, then distance to x = 0 and x = 1 over R, clipped
+        let x: Vec<f32> = g.current_position().into_data().try_to_vec().expect("x");
+        for i in 0..3 {
+            assert_eq!(nodes[i * w + 4], i as f32);
+            let lo = (x[i * 2] / 0.2).clamp(-1.0, 1.0);
+            let hi = ((1.0 - x[i * 2]) / 0.2).clamp(-1.0, 1.0);
+            assert!((nodes[i * w + 6] - lo).abs() < 1e-6);
+            assert!((nodes[i * w + 7] - hi).abs() < 1e-6);
+        }
+        // particle 0 sits 0.07 from the x = 0 wall: 0.35 R; the far wall is clipped to 1
+        assert!((nodes[6] - 0.35).abs() < 1e-5, "{}", nodes[6]);
+        assert_eq!(nodes[7], 1.0);
+    }
+
+    #[test]
+    fn normalisation_round_trips_and_combines_noise() {
+        let n = Normaliser::new((&[0.0], &[3e-4]), (&[1e-5], &[4e-4]), 3e-4);
+        assert!((n.acceleration_std[0] - 5e-4).abs() < 1e-12);
+        let device = Device::flex();
+        let a = Tensor::<2>::from_data([[1e-3f32], [-2e-3]], &device);
+        let back = to_vec(n.denormalise_acceleration(n.normalise_acceleration(a)));
+        assert!((back[0] - 1e-3).abs() < 1e-9 && (back[1] + 2e-3).abs() < 1e-9);
+    }
+}

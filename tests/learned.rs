@@ -1,0 +1,245 @@
+//! The learned simulator end to end: a tiny RPF dataset from our solver, training, resume,
+//! determinism, and a rollout that must beat constant-velocity extrapolation.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::OnceLock;
+use std::sync::atomic::AtomicBool;
+
+use mrflow_app::data::SplitName;
+use mrflow_app::model::{LearnedSimulator, parameter_values};
+use mrflow_app::rollout::{RolloutOptions, rollout_run};
+use mrflow_app::simulate::{RunOptions, run_scene};
+use mrflow_app::train::{MetricLine, RunConfig, TrainOptions, read_metrics, train, weights_path};
+
+/// A 10 x 20 RPF at dx = 0.1 from rest with viscosity 0.02 (spin-up time 1/(nu pi^2) = 5),
+/// frames every 0.05 time units up to t = 3 (61 frames): the flow accelerates under the
+/// body force throughout, so a constant-velocity extrapolation is poor.
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = common::temp_dir("learned-data");
+        let scene = common::scene(
+            "rpf2d",
+            &[
+                "dx=0.1",
+                "t_end=3.0",
+                "fluid.viscosity=0.02",
+                "output.connectivity_radius=0.145",
+            ],
+        );
+        let device = common::cpu();
+        run_scene(&scene, &RunOptions::new(&dir, &device)).unwrap_or_else(|e| panic!("{e:#}"));
+        dir
+    })
+}
+
+fn config(steps: u64, extra: &str) -> RunConfig {
+    let yaml = format!(
+        "data:\n  source: {{format: mrflow, path: {}, split: [0.6, 0.2]}}\n  noise_std: 1.0e-4\n\
+         model: {{latent: 32, hidden_layers: 1, processor: {{kind: shared, steps: 2}}}}\n\
+         optimizer: {{lr: 2.0e-3, decay_steps: 2000}}\n\
+         schedule: {{steps: {steps}, checkpoint_every: 10, log_every: 10, validate_every: 0}}\n\
+         seed: 5\n{extra}",
+        dataset().display()
+    );
+    RunConfig::from_yaml(&yaml, Path::new("inline.yaml")).unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+fn run(
+    cfg: &RunConfig,
+    dir: &Path,
+    resume: bool,
+    max_steps: Option<u64>,
+) -> mrflow_app::train::TrainSummary {
+    let device = common::cpu();
+    train(
+        cfg,
+        &TrainOptions {
+            run: dir,
+            resume,
+            device: &device,
+            interrupt: Arc::new(AtomicBool::new(false)),
+            progress: false,
+            max_steps,
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+#[test]
+fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
+    let cfg = config(600, "");
+    let dir = common::temp_dir("learned-train");
+    let s = run(&cfg, &dir, false, None);
+    assert_eq!(s.step, 600);
+    let losses: Vec<f64> = read_metrics(&dir)
+        .expect("metrics")
+        .into_iter()
+        .filter_map(|l| match l {
+            MetricLine::Train { loss, .. } => Some(loss),
+            _ => None,
+        })
+        .collect();
+    let (first, last) = (losses[0], losses[losses.len() - 1]);
+    println!(
+        "loss {first:.4} -> {last:.4} ({:.2} steps/s)",
+        s.steps_per_second
+    );
+    assert!(last < 0.5 * first, "loss {first} -> {last}");
+    assert!(dir.join("loss.png").exists() && dir.join("model.json").exists());
+    let out = dir.join("rollout");
+    let device = common::cpu();
+    let report = rollout_run(&RolloutOptions {
+        run: &dir,
+        split: SplitName::Test,
+        steps: Some(6),
+        trajectories: 1,
+        out: &out,
+        device: &device,
+        weights: None,
+        pictures: true,
+    })
+    .unwrap_or_else(|e| panic!("{e:#}"));
+    println!(
+        "MSE5 {:.3e} MSE_all {:.3e} constant velocity {:.3e}, Sinkhorn {:.3e}",
+        report.mse5, report.mse_all, report.baseline_mse20, report.sinkhorn
+    );
+    // "a clear margin": at least 4x smaller position error than constant velocity
+    assert!(
+        report.mse_all < 0.25 * report.baseline_mse20,
+        "model {} vs constant velocity {}",
+        report.mse_all,
+        report.baseline_mse20
+    );
+    for f in [
+        "metrics.json",
+        "predictions.npz",
+        "error.png",
+        "snapshots_0.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    // a rollout that blows up stops with the step: an acceleration scale beyond f32
+    let mut sim = LearnedSimulator::load(&dir, &weights_path(&dir, 600), &device)
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    sim.spec.normaliser.acceleration_std = vec![f64::MAX; 2];
+    let seq = &mrflow_app::train::load_dataset(&cfg.data.source, 6)
+        .expect("data")
+        .test
+        .sequences[0];
+    let err = sim
+        .rollout(
+            &seq.positions[..6 * 400],
+            &seq.particle_type,
+            3,
+            &device,
+            |_| (),
+        )
+        .expect_err("non-finite");
+    assert!(
+        err.to_string().contains("non-finite position at step 0"),
+        "{err}"
+    );
+}
+
+/// The parameter values of a run's checkpoint.
+fn weights(run: &Path, step: u64) -> Vec<f32> {
+    let sim = LearnedSimulator::load(run, &weights_path(run, step), &common::cpu())
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    parameter_values(&sim.model)
+}
+
+fn same_bits(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+#[test]
+fn two_runs_with_one_seed_give_bitwise_the_same_weights_and_resume_continues_them() {
+    let cfg = config(20, "");
+    let (a, b, c) = (
+        common::temp_dir("learned-seed-a"),
+        common::temp_dir("learned-seed-b"),
+        common::temp_dir("learned-seed-c"),
+    );
+    run(&cfg, &a, false, None);
+    run(&cfg, &b, false, None);
+    let wa = weights(&a, 20);
+    let wb = weights(&b, 20);
+    assert!(
+        !wa.is_empty() && same_bits(&wa, &wb),
+        "two seeded runs differ"
+    );
+    // interrupted after 10 steps, then resumed: the same weights as the straight run
+    let s = run(&cfg, &c, false, Some(10));
+    assert!(s.interrupted && s.step == 10);
+    let s = run(&cfg, &c, true, None);
+    assert!(!s.interrupted && s.step == 20);
+    let wc = weights(&c, 20);
+    assert!(
+        same_bits(&wa, &wc),
+        "the resumed run differs from the straight one"
+    );
+    // the older checkpoint was removed, and the metrics have one line per 10 steps
+    assert!(!weights_path(&c, 10).exists());
+    let steps: Vec<u64> = read_metrics(&c)
+        .expect("metrics")
+        .iter()
+        .map(|l| match l {
+            MetricLine::Train { step, .. } | MetricLine::Valid { step, .. } => *step,
+        })
+        .collect();
+    assert_eq!(steps, vec![10, 20]);
+}
+
+#[test]
+fn bad_run_configs_name_the_key() {
+    let err = RunConfig::from_yaml(
+        "data:\n  source: {format: mrflow, path: x}\n  nois_std: 1\n",
+        Path::new("bad.yaml"),
+    )
+    .expect_err("unknown key")
+    .to_string();
+    assert!(
+        err.contains("bad.yaml") && err.contains("nois_std"),
+        "{err}"
+    );
+    let err = RunConfig::from_yaml(
+        "data:\n  source: {format: mrflow, path: x}\nmodel: {latent: 0}\n",
+        Path::new("zero.yaml"),
+    )
+    .expect_err("zero latent");
+    assert!(format!("{err:#}").contains("latent"), "{err:#}");
+    let err = RunConfig::from_yaml(
+        "data:\n  source: {format: mrflow, path: x}\n  input_frames: 1\n",
+        Path::new("short.yaml"),
+    )
+    .expect_err("one frame");
+    assert!(format!("{err:#}").contains("input_frames"), "{err:#}");
+    // a missing dataset names its path
+    let cfg = RunConfig::from_yaml(
+        "data:\n  source: {format: mrflow, path: /nonexistent/mrflow-data}\n",
+        Path::new("missing.yaml"),
+    )
+    .expect("parses");
+    let dir = common::temp_dir("learned-missing");
+    let device = common::cpu();
+    let err = train(
+        &cfg,
+        &TrainOptions {
+            run: &dir,
+            resume: false,
+            device: &device,
+            interrupt: Arc::new(AtomicBool::new(false)),
+            progress: false,
+            max_steps: None,
+        },
+    )
+    .expect_err("no dataset");
+    assert!(
+        format!("{err:#}").contains("/nonexistent/mrflow-data"),
+        "{err:#}"
+    );
+}
