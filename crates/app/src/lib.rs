@@ -6,18 +6,28 @@
 
 /// Benchmarks.
 pub mod bench;
+/// Learning datasets: windows, statistics, LagrangeBench layout.
+pub mod data;
 /// Trajectory datasets (npz + JSON), checkpoints, atomic writes.
 pub mod dataset;
 /// The `--device` flag.
 pub mod device;
+/// Rollout metrics: position MSE over horizons, kinetic energy, Sinkhorn distance.
+pub mod metrics;
+/// The learned simulator: model description, loss, rollout step.
+pub mod model;
 /// Pictures of a dataset.
 pub mod pictures;
 /// PNG plots.
 pub mod plot;
+/// Rolling a trained model out and measuring it.
+pub mod rollout;
 /// Running a scene into a dataset.
 pub mod simulate;
 /// Accuracy against cost of dual resolution.
 pub mod tradeoff;
+/// Training a learned simulator into a run directory.
+pub mod train;
 /// Validation against analytic solutions.
 pub mod validate;
 

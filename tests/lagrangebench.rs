@@ -1,0 +1,406 @@
+#![cfg(feature = "hdf5")]
+//! The LagrangeBench layout on two real datasets written by other tools
+//! (`shared/data/README.md`): content, round trip, and the errors for broken inputs.
+
+use std::path::{Path, PathBuf};
+
+use mrflow_app::data::lagrangebench::{METADATA, read, read_meta, read_split, write};
+use mrflow_app::data::{ExternalForce, LearnDataset, SplitName};
+
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data");
+
+fn rpf() -> PathBuf {
+    Path::new(DATA).join("lagrangebench_2D_RPF_3200_smoke")
+}
+
+fn lj() -> PathBuf {
+    Path::new(DATA).join("lagrangebench_3D_LJ_3_1214every1")
+}
+
+/// A fresh, empty directory under the system temp dir, unique to this process and test.
+fn temp_dir(name: &str) -> PathBuf {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let dir = std::env::temp_dir().join(format!(
+        "mrflow-lagrangebench-{}-{name}-{nanos}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `src`'s metadata and split files copied into a fresh temp dir.
+fn copy_dataset(src: &Path, name: &str) -> PathBuf {
+    let dir = temp_dir(name);
+    for f in [METADATA, "train.h5", "valid.h5", "test.h5"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    dir
+}
+
+/// `dir/metadata.json` edited by `edit`.
+fn edit_metadata(dir: &Path, edit: impl FnOnce(&mut serde_json::Map<String, serde_json::Value>)) {
+    let path = dir.join(METADATA);
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    edit(v.as_object_mut().unwrap());
+    std::fs::write(&path, serde_json::to_vec(&v).unwrap()).unwrap();
+}
+
+fn all_inside_bounds(ds: &LearnDataset) -> bool {
+    let m = &ds.meta;
+    [&ds.train, &ds.valid, &ds.test].iter().all(|s| {
+        s.sequences.iter().all(|q| {
+            q.positions.chunks(m.dim).all(|p| {
+                p.iter()
+                    .zip(&m.bounds)
+                    .all(|(&x, [lo, hi])| *lo <= x as f64 && x as f64 <= *hi)
+            })
+        })
+    })
+}
+
+/// Positions compared bit for bit, everything else with `==`.
+fn assert_identical(a: &LearnDataset, b: &LearnDataset) {
+    assert_eq!(a.meta, b.meta);
+    for split in [SplitName::Train, SplitName::Valid, SplitName::Test] {
+        let (sa, sb) = (a.split(split), b.split(split));
+        assert_eq!(sa.sequences.len(), sb.sequences.len(), "{split:?}");
+        for (qa, qb) in sa.sequences.iter().zip(&sb.sequences) {
+            assert_eq!((qa.n_frames, qa.n_particles), (qb.n_frames, qb.n_particles));
+            assert_eq!(qa.particle_type, qb.particle_type);
+            assert!(
+                qa.positions
+                    .iter()
+                    .zip(&qb.positions)
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+                    && qa.positions.len() == qb.positions.len(),
+                "{split:?} positions differ"
+            );
+        }
+    }
+    assert_eq!(a, b);
+}
+
+#[test]
+fn rpf_2d_content() {
+    let ds = read(&rpf()).unwrap();
+    let m = &ds.meta;
+    assert_eq!(m.dim, 2);
+    assert_eq!(m.dt, 0.0005 * 100.0);
+    assert!((m.dt - 0.05).abs() < 1e-15);
+    assert_eq!(m.dx, 0.025);
+    assert_eq!(m.bounds, vec![[0.0, 1.0], [0.0, 2.0]]);
+    assert_eq!(m.periodic, vec![true, true]);
+    assert_eq!(m.connectivity_radius, 0.036);
+    assert_eq!(
+        m.external_force,
+        Some(ExternalForce::ReversePoiseuille { magnitude: 1.0 })
+    );
+    let stats = m.stats.as_ref().unwrap();
+    assert_eq!(
+        stats.velocity.mean,
+        vec![0.00015476347471121699, -4.315979865165964e-11]
+    );
+    assert_eq!(
+        stats.acceleration.std,
+        vec![0.0005749717820435762, 0.00026418568450026214]
+    );
+
+    // metadata.json says sequence_length_train = 51 (steps); the file holds 52 frames.
+    let frames: Vec<Vec<(usize, usize)>> = [&ds.train, &ds.valid, &ds.test]
+        .iter()
+        .map(|s| {
+            s.sequences
+                .iter()
+                .map(|q| (q.n_frames, q.n_particles))
+                .collect()
+        })
+        .collect();
+    assert_eq!(
+        frames,
+        vec![vec![(52, 3200)], vec![(26, 3200)], vec![(26, 3200)]]
+    );
+    let train = &ds.train.sequences[0];
+    assert_eq!(train.positions.len(), 52 * 3200 * 2);
+    // particle_type is int64 in this file; all fluid.
+    assert!(train.particle_type.iter().all(|&t| t == 0));
+    assert!(all_inside_bounds(&ds));
+
+    // python3 -c "import h5py, numpy as np; f = h5py.File('train.h5'); \
+    //   p = f['00000/position']; print(p[0,0].tolist(), [hex(x) for x in p[0,0].view(np.uint32)], p[-1,-1].tolist())"
+    // -> [0.014856027439236641, 0.004376034252345562] ['0x3c7366b2', '0x3b8f64d6']
+    //    [0.9410495758056641, 0.0037933008279651403]
+    assert_eq!(
+        train.frame(0, 2)[..2]
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>(),
+        vec![0x3c7366b2, 0x3b8f64d6]
+    );
+    assert_eq!(train.frame(0, 2)[0] as f64, 0.014856027439236641);
+    let last = train.frame(51, 2);
+    assert_eq!(
+        [last[last.len() - 2] as f64, last[last.len() - 1] as f64],
+        [0.9410495758056641, 0.0037933008279651403]
+    );
+}
+
+#[test]
+fn lj_3d_content() {
+    let ds = read(&lj()).unwrap();
+    let m = &ds.meta;
+    assert_eq!(m.dim, 3);
+    // No write_every key: frames are solver steps.
+    assert_eq!(m.dt, 0.005);
+    assert_eq!(m.bounds, vec![[0.0, 5.0]; 3]);
+    assert_eq!(m.periodic, vec![true; 3]);
+    assert_eq!(m.connectivity_radius, 3.0);
+    assert_eq!(m.external_force, None);
+    assert!(m.stats.is_some());
+    let shapes: Vec<(usize, usize)> = [&ds.train, &ds.valid, &ds.test]
+        .iter()
+        .flat_map(|s| s.sequences.iter().map(|q| (q.n_frames, q.n_particles)))
+        .collect();
+    assert_eq!(shapes, vec![(1214, 3), (405, 3), (405, 3)]);
+    // particle_type is int32 in this file.
+    assert_eq!(ds.train.sequences[0].particle_type, vec![0, 0, 0]);
+    assert!(all_inside_bounds(&ds));
+    // h5py: f['00000/position'][0,0].tolist() -> [0.7008499503135681, 0.7021504640579224,
+    // 0.6958580613136292]
+    let first: Vec<f64> = ds.train.sequences[0].frame(0, 3)[..3]
+        .iter()
+        .map(|&x| x as f64)
+        .collect();
+    assert_eq!(
+        first,
+        vec![0.7008499503135681, 0.7021504640579224, 0.6958580613136292]
+    );
+
+    // One split alone gives the same trajectories.
+    let valid = read_split(&lj(), SplitName::Valid, &read_meta(&lj()).unwrap()).unwrap();
+    assert_eq!(valid, ds.valid);
+}
+
+#[test]
+fn round_trip_is_identical_for_both_datasets() {
+    for (name, src) in [("rpf", rpf()), ("lj", lj())] {
+        let first = read(&src).unwrap();
+        let dir = temp_dir(&format!("roundtrip-{name}"));
+        let out = dir.join("written"); // write creates the directory
+        write(&out, &first).unwrap();
+        let second = read(&out).unwrap();
+        assert_identical(&first, &second);
+
+        // LagrangeBench's keys, with the frame time as dt.
+        let meta: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(METADATA)).unwrap()).unwrap();
+        assert_eq!(meta["write_every"], 1);
+        assert_eq!(meta["num_trajs_train"], 1);
+        assert_eq!(
+            meta["num_particles_max"],
+            first.train.sequences[0].n_particles
+        );
+        assert_eq!(
+            meta["periodic_boundary_conditions"],
+            serde_json::json!([true, true, true])
+        );
+        assert_eq!(
+            meta["sequence_length_train"],
+            first.train.sequences[0].n_frames - 1
+        );
+        let is_rpf = first.meta.external_force.is_some();
+        assert_eq!(meta["case"] == "RPF", is_rpf);
+        assert_eq!(out.join("force.py").exists(), is_rpf);
+        // No temporary files left behind.
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        let mut expected = vec!["metadata.json", "test.h5", "train.h5", "valid.h5"];
+        if is_rpf {
+            expected.insert(0, "force.py");
+        }
+        assert_eq!(names, expected);
+
+        // Writing again over the same directory is fine, and stays identical.
+        write(&out, &second).unwrap();
+        assert_identical(&first, &read(&out).unwrap());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn truncated_h5_fails_naming_the_file() {
+    let dir = copy_dataset(&rpf(), "truncated");
+    let path = dir.join("valid.h5");
+    let len = std::fs::metadata(&path).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&path)
+        .unwrap()
+        .set_len(len / 2)
+        .unwrap();
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(err.contains("valid.h5"), "{err}");
+    assert!(err.contains("truncated or corrupt"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn missing_split_fails_naming_the_file() {
+    let dir = copy_dataset(&lj(), "missing-split");
+    std::fs::remove_file(dir.join("test.h5")).unwrap();
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(err.contains("test.h5") && err.contains("missing"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn wrong_dim_fails_naming_the_mismatch() {
+    let dir = copy_dataset(&rpf(), "wrong-dim");
+    // dim 3 with only two bounds: the bounds are too short.
+    edit_metadata(&dir, |m| {
+        m.insert("dim".into(), 3.into());
+    });
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(err.contains(METADATA), "{err}");
+    assert!(
+        err.contains("\"bounds\" has 2 entries") && err.contains("dim = 3"),
+        "{err}"
+    );
+
+    // dim 3 with three bounds (and no 2D statistics): the position arrays disagree.
+    edit_metadata(&dir, |m| {
+        m.insert(
+            "bounds".into(),
+            serde_json::json!([[0.0, 1.0], [0.0, 2.0], [0.0, 1.0]]),
+        );
+        for key in ["vel_mean", "vel_std", "acc_mean", "acc_std"] {
+            m.remove(key);
+        }
+    });
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(err.contains("train.h5"), "{err}");
+    assert!(err.contains("group \"00000\""), "{err}");
+    assert!(
+        err.contains("position has 2 components per particle")
+            && err.contains("[52, 3200, 2]")
+            && err.contains("dim = 3"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn missing_metadata_key_fails_naming_the_key() {
+    let dir = copy_dataset(&lj(), "missing-key");
+    edit_metadata(&dir, |m| {
+        m.remove("default_connectivity_radius");
+    });
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(err.contains(METADATA), "{err}");
+    assert!(
+        err.contains("key \"default_connectivity_radius\" is missing"),
+        "{err}"
+    );
+
+    std::fs::write(dir.join(METADATA), b"{\"dim\": 3,").unwrap();
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(
+        err.contains(METADATA) && err.contains("not valid JSON"),
+        "{err}"
+    );
+
+    std::fs::remove_file(dir.join(METADATA)).unwrap();
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(err.contains(METADATA), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A dataset made by our solver, written in the LagrangeBench layout (with the training
+/// statistics), reads back identically.
+#[test]
+fn a_dataset_mrflow_writes_reads_back_identically() {
+    let src = temp_dir("ours-src");
+    let mut scene = mrflow_sph::Scene::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenes/rpf2d.yaml"),
+        &[
+            "dx=0.1".into(),
+            "t_end=0.6".into(),
+            "output.connectivity_radius=0.145".into(),
+        ],
+    )
+    .unwrap();
+    scene.seed = 3;
+    let device = burn::tensor::Device::flex();
+    mrflow_app::simulate::run_scene(
+        &scene,
+        &mrflow_app::simulate::RunOptions::new(&src, &device),
+    )
+    .unwrap();
+    let mut ours = mrflow_app::data::mrflow::read(&src, [0.5, 0.25], 3).unwrap();
+    ours.meta.stats = Some(mrflow_app::data::window::statistics(&ours.meta, &ours.train).unwrap());
+    assert_eq!(ours.train.sequences[0].n_particles, 200);
+    assert_eq!(
+        ours.meta.external_force,
+        Some(ExternalForce::ReversePoiseuille { magnitude: 1.0 })
+    );
+    let out = temp_dir("ours-lb");
+    write(&out, &ours).unwrap();
+    let back = read(&out).unwrap();
+    assert_eq!(back, ours);
+}
+
+/// Training runs on LagrangeBench's data: our statistics of its training split match
+/// numpy's, and a few steps on the JAX-SPH RPF-2D run in `shared/data` give a finite loss
+/// and validation MSE.
+#[test]
+fn training_reads_the_lagrangebench_rpf_dataset() {
+    let ds = read(&rpf()).unwrap();
+    let ours = mrflow_app::data::window::statistics(&ds.meta, &ds.train).unwrap();
+    // p = h5py.File('train.h5')['00000']['position'][:].astype(np.float64)
+    // v = np.diff(p, axis=0); v -= [1, 2] * np.round(v / [1, 2]); v.reshape(-1, 2).std(0)
+    //   -> [0.03014506, 0.00045671]; np.diff(v, axis=0).reshape(-1, 2).std(0)
+    //   -> [0.00086576, 0.0001789]
+    // (the statistics shipped in metadata.json, vel_std [0.0364, 0.000605], are not those of
+    // this cut: LagrangeBench computed them on the run before it was shortened)
+    for (got, want) in [
+        (ours.velocity.std[0], 0.03014506),
+        (ours.velocity.std[1], 0.00045671),
+        (ours.acceleration.std[0], 0.00086576),
+        (ours.acceleration.std[1], 0.0001789),
+    ] {
+        assert!((got / want - 1.0).abs() < 1e-4, "{got} vs numpy {want}");
+    }
+    let cfg = mrflow_app::train::RunConfig::from_yaml(
+        &format!(
+            "data:\n  source: {{format: lagrangebench, path: {}}}\nmodel: {{latent: 16, hidden_layers: 1, processor: {{kind: shared, steps: 1}}}}\nschedule: {{steps: 3, checkpoint_every: 3, log_every: 1, validate_every: 3, validation_steps: 2}}\n",
+            rpf().display()
+        ),
+        Path::new("inline.yaml"),
+    )
+    .unwrap();
+    let run = temp_dir("lb-train");
+    let device = burn::tensor::Device::flex();
+    let s = mrflow_app::train::train(
+        &cfg,
+        &mrflow_app::train::TrainOptions {
+            run: &run,
+            resume: false,
+            device: &device,
+            interrupt: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+            progress: false,
+            max_steps: None,
+        },
+    )
+    .unwrap();
+    assert_eq!(s.step, 3);
+    assert!(s.last_loss.is_finite());
+    let lines = mrflow_app::train::read_metrics(&run).unwrap();
+    assert!(lines.iter().any(
+        |l| matches!(l, mrflow_app::train::MetricLine::Valid { mse5, .. } if mse5.is_finite())
+    ));
+}
