@@ -207,3 +207,228 @@ pub fn bench_multires(
         step_s: median(steps),
     })
 }
+
+/// Speed of one learned-simulator configuration on one device.
+#[derive(Clone, Debug, Serialize)]
+pub struct GnsBench {
+    /// Device description.
+    pub device: String,
+    /// Real nodes.
+    pub nodes: usize,
+    /// Real edges.
+    pub edges: usize,
+    /// Model parameters.
+    pub params: usize,
+    /// Median wall milliseconds per rollout step (host graph, upload, features, forward,
+    /// read-back, integration).
+    pub rollout_ms: f64,
+    /// Median milliseconds of the pieces of a forward pass (results read back after
+    /// each): features, encoder, processor, decoder.
+    pub pieces_ms: [f64; 4],
+    /// Median milliseconds of the host graph build (neighbour search, padding).
+    pub graph_ms: f64,
+    /// Median seconds per training step (forward, backward, Adam).
+    pub train_s: f64,
+}
+
+/// A jittered RPF lattice (dx = 0.025, 40 x 80 = 3,200 particles in the periodic 1 x 2
+/// box, jitter 0.1 dx) moving with a shear: six frames of history, the LagrangeBench
+/// RPF-2D connectivity radius 0.036.
+pub fn rpf_benchmark_state() -> (crate::data::DatasetMeta, Vec<f32>, Vec<i32>) {
+    use rand::{Rng, SeedableRng};
+    let (nx, ny, dx) = (40usize, 80usize, 0.025f64);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+    let base: Vec<[f64; 2]> = (0..nx * ny)
+        .map(|k| {
+            let (i, j) = (k % nx, k / nx);
+            [
+                (i as f64 + 0.5 + 0.1 * (rng.random::<f64>() - 0.5)) * dx,
+                (j as f64 + 0.5 + 0.1 * (rng.random::<f64>() - 0.5)) * dx,
+            ]
+        })
+        .collect();
+    let frames: Vec<f32> = (0..6)
+        .flat_map(|t| {
+            base.iter()
+                .flat_map(|p| {
+                    let u = 0.02 * (std::f64::consts::PI * p[1]).sin();
+                    [((p[0] + u * t as f64).rem_euclid(1.0)) as f32, p[1] as f32]
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let meta = crate::data::DatasetMeta {
+        dim: 2,
+        bounds: vec![[0.0, 1.0], [0.0, 2.0]],
+        periodic: vec![true, true],
+        dt: 0.05,
+        dx,
+        connectivity_radius: 0.036,
+        external_force: Some(crate::data::ExternalForce::ReversePoiseuille { magnitude: 1.0 }),
+        stats: None,
+    };
+    (meta, frames, vec![0; nx * ny])
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn read_back(t: burn::tensor::Tensor<2>) {
+    // reading a value forces lazy (fused) backends to run the work
+    let _ = t.slice(burn::tensor::s![0..1, 0..1]).into_data();
+}
+
+/// Times rollout steps, the pieces of a forward pass and training steps of `gns` on the
+/// RPF benchmark state, `repeats` times each after one warm-up.
+pub fn bench_gns(
+    gns: mrflow_layers::GnsConfig,
+    device: &Device,
+    repeats: usize,
+) -> Result<GnsBench> {
+    use burn::module::Module;
+    use burn::optim::{AdamConfig, GradientsParams};
+    use mrflow_layers::featurize::{Features, Normaliser};
+
+    let (meta, frames, types) = rpf_benchmark_state();
+    let n = types.len();
+    let features = Features {
+        dim: 2,
+        n_velocities: 5,
+        n_particle_types: 1,
+        resolution: false,
+        external_force: true,
+        bounds: meta.bounds.clone(),
+        periodic: meta.periodic.clone(),
+        radius: meta.connectivity_radius,
+    };
+    let normaliser = Normaliser::new(
+        (&[0.0, 0.0], &[0.03, 0.001]),
+        (&[0.0, 0.0], &[6e-4, 3e-4]),
+        3e-4,
+    );
+    let stats = crate::data::Normalisation {
+        velocity: crate::data::AxisStats {
+            mean: vec![0.0; 2],
+            std: vec![0.03, 0.001],
+        },
+        acceleration: crate::data::AxisStats {
+            mean: vec![0.0; 2],
+            std: vec![6e-4, 3e-4],
+        },
+    };
+    let bx = crate::data::window::periodic_box(&meta)?;
+    let capacity = crate::data::loader::estimate_capacity(
+        &meta,
+        &crate::data::Split {
+            sequences: vec![crate::data::Sequence {
+                positions: frames.clone(),
+                particle_type: types.clone(),
+                n_frames: 6,
+                n_particles: n,
+            }],
+        },
+        1,
+        1.2,
+        6,
+    )?;
+    let spec = crate::model::ModelSpec {
+        format: crate::model::MODEL_FORMAT.into(),
+        gns,
+        features: features.clone(),
+        normaliser: normaliser.clone(),
+        stats,
+        noise_std: 3e-4,
+        input_frames: 6,
+        meta: meta.clone(),
+        edges_per_node: capacity.edges as f64 / 1.2 / n as f64,
+    };
+    device.seed(0);
+    let sim = crate::model::LearnedSimulator::new(spec.clone(), device)?;
+    let params = sim.model.num_params();
+    // host graph
+    let mut graph_ms = Vec::new();
+    let mut host = None;
+    for _ in 0..repeats + 1 {
+        let t = Instant::now();
+        host = Some(crate::data::loader::rollout_graph(
+            &meta, &bx, &frames, 6, &types, capacity,
+        )?);
+        graph_ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let host = host.context("no graph built")?;
+    // rollout steps
+    let mut rollout_ms = Vec::new();
+    for r in 0..repeats + 1 {
+        let t = Instant::now();
+        sim.rollout(&frames, &types, 1, device, |_| ())?;
+        if r > 0 {
+            rollout_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    // pieces of the forward pass
+    let model = sim.model.valid();
+    let g = host.to_device(device);
+    let mut pieces = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+    for r in 0..repeats + 1 {
+        let t = Instant::now();
+        let nodes = features.nodes(&g, &normaliser);
+        let edges = features.edges(&g);
+        read_back(nodes.clone());
+        read_back(edges.clone());
+        let t1 = Instant::now();
+        let (hn, he) = model.encoder().forward(nodes, edges);
+        read_back(hn.clone());
+        read_back(he.clone());
+        let t2 = Instant::now();
+        let h = model
+            .processor()
+            .forward_nodes(hn, he, &g.senders, &g.receivers);
+        read_back(h.clone());
+        let t3 = Instant::now();
+        let out = model.decoder().forward(h);
+        read_back(out.mean);
+        let t4 = Instant::now();
+        if r > 0 {
+            for (k, (a, b)) in [(t, t1), (t1, t2), (t2, t3), (t3, t4)]
+                .into_iter()
+                .enumerate()
+            {
+                pieces[k].push((b - a).as_secs_f64() * 1e3);
+            }
+        }
+    }
+    // training steps
+    let ad = device.clone().autodiff();
+    ad.seed(0);
+    let mut train_sim = crate::model::LearnedSimulator::new(spec, &ad)?;
+    let mut host_t = host.clone();
+    host_t.target_acceleration = Some(vec![1e-4; host.capacity.nodes * 2]);
+    let gt = host_t.to_device(&ad);
+    let mut optim = AdamConfig::new().init();
+    let mut train_s = Vec::new();
+    for r in 0..repeats + 1 {
+        let t = Instant::now();
+        let loss = train_sim.loss(&gt);
+        let _: f32 = loss.clone().into_scalar();
+        let grads = GradientsParams::from_grads(loss.backward(), &train_sim.model);
+        train_sim.model = optim.step(1e-4, train_sim.model, grads);
+        let _ = crate::model::parameter_values(&train_sim.model)
+            .first()
+            .copied();
+        if r > 0 {
+            train_s.push(t.elapsed().as_secs_f64());
+        }
+    }
+    Ok(GnsBench {
+        device: format!("{device:?}"),
+        nodes: host.n_node,
+        edges: host.n_edge,
+        params,
+        rollout_ms: median(rollout_ms),
+        pieces_ms: pieces.map(median),
+        graph_ms: median(graph_ms),
+        train_s: median(train_s),
+    })
+}

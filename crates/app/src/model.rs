@@ -271,16 +271,16 @@ impl LearnedSimulator {
         let mut next = vec![0.0f32; n * dim];
         let mut p = vec![0.0f64; dim];
         for i in 0..n {
-            for a in 0..dim {
+            for (a, c) in p.iter_mut().enumerate() {
                 let k = i * dim + a;
-                p[a] = x[k] as f64 + v[k] as f64 + acc[k] as f64;
+                *c = x[k] as f64 + v[k] as f64 + acc[k] as f64;
             }
             if p.iter().any(|c| !c.is_finite()) {
                 bail!("the rollout produced a non-finite position at step {step} (particle {i})");
             }
             self.bx.wrap(&mut p);
-            for a in 0..dim {
-                next[i * dim + a] = p[a] as f32;
+            for (o, c) in next[i * dim..(i + 1) * dim].iter_mut().zip(&p) {
+                *o = *c as f32;
             }
         }
         Ok(next)

@@ -16,15 +16,14 @@ use serde::Serialize;
 use crate::data::{LearnDataset, Sequence, Split, SplitName};
 use crate::dataset::write_atomic;
 use crate::metrics::{
-    Epsilon, MinImageBox, SinkhornOptions, kinetic_energy, lagrangebench_ekin_mass, position_mse,
-    sinkhorn_divergence,
+    MinImageBox, RolloutMetrics, RolloutMetricsConfig, lagrangebench_ekin_mass, rollout_metrics,
 };
 use crate::model::LearnedSimulator;
 use crate::plot::{LinePlot, Mark, ParticlePlot, Series, line_plot, panels};
 use crate::train::{CONFIG_YAML, RunConfig, last_checkpoint, load_dataset};
 
-/// Sinkhorn distances are computed at this many evenly spaced steps of a rollout (each
-/// costs about a second at 3,200 particles).
+/// Kinetic energy and Sinkhorn distances are computed at about this many evenly spaced
+/// steps of a rollout (a Sinkhorn divergence takes about 0.3 s at 3,200 particles).
 pub const SINKHORN_SAMPLES: usize = 5;
 
 /// Options of [`rollout_run`].
@@ -142,53 +141,28 @@ pub fn constant_velocity(
     out
 }
 
-/// Metrics of a predicted trajectory `[steps, n, dim]` against the truth
-/// `[steps, n, dim]`; `last_input` is the frame before the first prediction (for the
-/// first step's velocity).
+/// LagrangeBench's metrics of a predicted trajectory `[steps, n, dim]` against the truth,
+/// kinetic energy with LagrangeBench's particle mass `2 dx^dim`, kinetic energy and
+/// Sinkhorn every `stride` steps.
 fn measure(
     ds: &LearnDataset,
     pred: &[f32],
     truth: &[f32],
-    last_input: &[f32],
     n: usize,
-    sinkhorn_steps: &[usize],
-) -> Result<(Vec<f64>, f64, Vec<(usize, f64)>)> {
+    sinkhorn: bool,
+) -> Result<RolloutMetrics> {
     let meta = &ds.meta;
-    let dim = meta.dim;
-    let len = n * dim;
-    let steps = pred.len() / len;
     let lo: Vec<f64> = meta.bounds.iter().map(|b| b[0]).collect();
     let hi: Vec<f64> = meta.bounds.iter().map(|b| b[1]).collect();
     let bx = MinImageBox::new(&lo, &hi, &meta.periodic)?;
-    let frame = |v: &'_ [f32], k: usize| -> Vec<f32> { v[k * len..(k + 1) * len].to_vec() };
-    let mut mse = Vec::with_capacity(steps);
-    let mut ekin_sq = 0.0;
-    let mass = lagrangebench_ekin_mass(meta.dx, dim);
-    let masses = vec![mass; n];
-    for k in 0..steps {
-        let (p, t) = (frame(pred, k), frame(truth, k));
-        mse.push(position_mse(&p, &t, &bx, None)?);
-        let (pp, tp) = if k == 0 {
-            (last_input.to_vec(), last_input.to_vec())
-        } else {
-            (frame(pred, k - 1), frame(truth, k - 1))
-        };
-        let e_pred = kinetic_energy(&pp, &p, meta.dt, &bx, None, Some(&masses))?;
-        let e_true = kinetic_energy(&tp, &t, meta.dt, &bx, None, Some(&masses))?;
-        ekin_sq += (e_pred - e_true).powi(2);
+    let steps = pred.len() / (n * meta.dim).max(1);
+    let mut config = RolloutMetricsConfig::lagrangebench(meta.dt);
+    config.stride = steps.div_ceil(SINKHORN_SAMPLES).max(1);
+    if !sinkhorn {
+        config.sinkhorn = None;
     }
-    let options = SinkhornOptions {
-        epsilon: Epsilon::RelativeToMeanCost(crate::metrics::OTT_DEFAULT_RELATIVE_EPSILON),
-        ..SinkhornOptions::default()
-    };
-    let sinkhorn = sinkhorn_steps
-        .iter()
-        .map(|&k| {
-            let d = sinkhorn_divergence(&frame(pred, k), &frame(truth, k), &bx, &options)?;
-            Ok((k, d.divergence))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok((mse, ekin_sq / steps.max(1) as f64, sinkhorn))
+    let masses = vec![lagrangebench_ekin_mass(meta.dx, meta.dim); n];
+    rollout_metrics(pred, truth, n, &bx, None, Some(&masses), &config)
 }
 
 /// Rolls a run's model out on a split and writes `metrics.json`, `predictions.npz`
@@ -244,30 +218,24 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
         let ms = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
         bar.finish_and_clear();
         let truth = &seq.positions[t * len..(t + steps) * len];
-        let samples: Vec<usize> = (1..=SINKHORN_SAMPLES.min(steps))
-            .map(|j| (j * steps).div_ceil(SINKHORN_SAMPLES.min(steps)) - 1)
-            .collect();
-        let last_input = &history[(t - 1) * len..];
-        let (mse, ekin_mse, sinkhorn) = measure(&ds, &pred, truth, last_input, n, &samples)?;
+        let m = measure(&ds, &pred, truth, n, true)?;
         let base = constant_velocity(history, n, dim, steps.min(20), sim.periodic_box());
-        let (base_mse, _, _) = measure(
-            &ds,
-            &base,
-            &truth[..steps.min(20) * len],
-            last_input,
-            n,
-            &[],
-        )?;
+        let b = measure(&ds, &base, &truth[..steps.min(20) * len], n, false)?;
         reports.push(TrajectoryReport {
             trajectory: k,
             steps,
-            mse5: horizon(&mse, 5),
-            mse20: horizon(&mse, 20),
-            mse_all: horizon(&mse, mse.len()),
-            mse_per_step: mse,
-            ekin_mse,
-            sinkhorn,
-            baseline_mse20: horizon(&base_mse, 20),
+            mse5: horizon(&m.mse_per_step, 5),
+            mse20: horizon(&m.mse_per_step, 20),
+            mse_all: m.mse_all,
+            ekin_mse: m.ekin_mse.unwrap_or(f64::NAN),
+            sinkhorn: m
+                .metric_steps
+                .iter()
+                .copied()
+                .zip(m.sinkhorn_per_step.iter().copied())
+                .collect(),
+            mse_per_step: m.mse_per_step,
+            baseline_mse20: horizon(&b.mse_per_step, 20),
             ms_per_step: ms,
         });
         let shape = (steps, n, dim);

@@ -727,11 +727,12 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             )?;
             interval = (0.0, 0, Instant::now());
         }
-        if cfg.schedule.validate_every > 0 && step.is_multiple_of(cfg.schedule.validate_every) {
-            if let Some(line) = validate(&sim, &ds, cfg, step, opts.device)? {
-                bar.println(format!("step {step}: {line:?}"));
-                append_metric(run, &line)?;
-            }
+        if cfg.schedule.validate_every > 0
+            && step.is_multiple_of(cfg.schedule.validate_every)
+            && let Some(line) = validate(&sim, &ds, cfg, step, opts.device)?
+        {
+            bar.println(format!("step {step}: {line:?}"));
+            append_metric(run, &line)?;
         }
         if step.is_multiple_of(cfg.schedule.checkpoint_every) || step == stop_at {
             let wall = wall0 + t0.elapsed().as_secs_f64();

@@ -327,7 +327,7 @@ mod tests {
             let mut rows: Vec<(i32, i32, Vec<f32>)> = (0..g.n_edge)
                 .map(|k| (s[k], r[k], e[k * 3..k * 3 + 3].to_vec()))
                 .collect();
-            rows.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+            rows.sort_by_key(|x| (x.0, x.1));
             rows
         };
         let (ea, eb) = (sort(&a, to_vec(f.edges(&a))), sort(&b, to_vec(f.edges(&b))));
@@ -392,8 +392,8 @@ mod tests {
             assert!((nodes[i * w + 6] - lo).abs() < 1e-6);
             assert!((nodes[i * w + 7] - hi).abs() < 1e-6);
         }
-        // particle 0 sits 0.07 from the x = 0 wall: 0.35 R; the far wall is clipped to 1
-        assert!((nodes[6] - 0.35).abs() < 1e-5, "{}", nodes[6]);
+        // particle 0 sits 0.074 from the x = 0 wall: 0.37 R; the far wall is clipped to 1
+        assert!((nodes[6] - 0.37).abs() < 1e-5, "{}", nodes[6]);
         assert_eq!(nodes[7], 1.0);
     }
 

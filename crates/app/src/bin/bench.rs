@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use mrflow_app::bench::{BenchCase, bench_multires, bench_sph};
+use mrflow_app::bench::{BenchCase, bench_gns, bench_multires, bench_sph};
 use mrflow_app::device::{DeviceArg, available};
 use mrflow_sph::{EngineKind, Precision, Scene};
 
@@ -37,6 +37,22 @@ enum What {
         /// Particle spacings to time (3,200 and 12,800 particles for RPF).
         #[arg(long, default_values_t = vec![0.025, 0.0125])]
         dx: Vec<f64>,
+    },
+    /// Learned simulator (GNS-10-128 by default) on 3,200 RPF particles: rollout and
+    /// training step times per device, and where a forward pass spends its time.
+    Gns {
+        /// Devices (default: every compiled one).
+        #[arg(long, value_enum)]
+        device: Vec<DeviceArg>,
+        /// Repeats after one warm-up (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Message-passing steps (independent weights).
+        #[arg(long, default_value_t = 10)]
+        layers: usize,
+        /// Latent width.
+        #[arg(long, default_value_t = 128)]
+        latent: usize,
     },
     /// Split/merge pass (host plan, device apply) against a dual-resolution solver step.
     Multires {
@@ -116,6 +132,52 @@ fn main() -> Result<()> {
                         r.particle_steps_per_second / b
                     );
                 }
+            }
+        }
+        What::Gns {
+            device,
+            repeats,
+            layers,
+            latent,
+        } => {
+            let devices = if device.is_empty() {
+                available()
+            } else {
+                device
+            };
+            let gns = mrflow_layers::GnsConfig {
+                latent,
+                processor: mrflow_layers::WeightMode::Independent { layers },
+                ..Default::default()
+            };
+            println!(
+                "GNS-{layers}-{latent}, 3,200 RPF particles, connectivity radius 0.036, f32; \
+                 ratios against the first device"
+            );
+            println!(
+                "| device | nodes | edges | params | rollout ms/step | graph (host) ms | features / encoder / processor / decoder ms | train s/step | train steps/s | rollout vs first | train vs first |"
+            );
+            println!("|---|---|---|---|---|---|---|---|---|---|---|");
+            let mut base: Option<(f64, f64)> = None;
+            for d in devices {
+                let r = bench_gns(gns, &d.device()?, repeats)?;
+                let b = *base.get_or_insert((r.rollout_ms, r.train_s));
+                println!(
+                    "| {d:?} | {} | {} | {} | {:.1} | {:.1} | {:.1} / {:.1} / {:.1} / {:.1} | {:.3} | {:.2} | {:.2} | {:.2} |",
+                    r.nodes,
+                    r.edges,
+                    r.params,
+                    r.rollout_ms,
+                    r.graph_ms,
+                    r.pieces_ms[0],
+                    r.pieces_ms[1],
+                    r.pieces_ms[2],
+                    r.pieces_ms[3],
+                    r.train_s,
+                    1.0 / r.train_s,
+                    r.rollout_ms / b.0,
+                    r.train_s / b.1
+                );
             }
         }
         What::Multires {
