@@ -53,3 +53,17 @@ fn rpf_scene_carries_the_public_jax_sph_parameters() {
     assert_eq!(s.output.every, 100);
     assert_eq!(s.connectivity_radius(), 0.036);
 }
+
+#[test]
+fn every_training_config_loads() {
+    let dir = common::root().join("configs/train");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "yaml") {
+            mrflow_app::train::RunConfig::load(&path).unwrap_or_else(|e| panic!("{e:#}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "found {n} training configs");
+}

@@ -243,3 +243,96 @@ fn bad_run_configs_name_the_key() {
         "{err:#}"
     );
 }
+
+/// Training and rollout on wgpu (a GPU, or Mesa's software Vulkan driver in CI): from the
+/// same checkpoint, two more training steps give the CPU's losses to float rounding, and a
+/// rollout step agrees with the CPU's.
+#[cfg(feature = "wgpu")]
+#[test]
+fn training_and_rollout_on_wgpu_match_the_cpu() {
+    let gpu = burn::tensor::Device::wgpu(burn::tensor::DeviceKind::DefaultDevice);
+    eprintln!("wgpu adapter {:?}", gpu.identity());
+    let mut cfg = config(3, "");
+    cfg.schedule.log_every = 1;
+    cfg.schedule.checkpoint_every = 1;
+    let go = |dir: &Path, device: &burn::tensor::Device, resume: bool, max_steps| {
+        train(
+            &cfg,
+            &TrainOptions {
+                run: dir,
+                resume,
+                device,
+                interrupt: Arc::new(AtomicBool::new(false)),
+                progress: false,
+                max_steps,
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    };
+    let losses = |dir: &Path| -> Vec<f64> {
+        read_metrics(dir)
+            .expect("metrics")
+            .into_iter()
+            .filter_map(|l| match l {
+                MetricLine::Train { loss, .. } => Some(loss),
+                _ => None,
+            })
+            .collect()
+    };
+    // one step on the CPU, then the same checkpoint continued on each device
+    let cpu_dir = common::temp_dir("learned-wgpu-cpu");
+    go(&cpu_dir, &common::cpu(), false, Some(1));
+    let gpu_dir = common::temp_dir("learned-wgpu-gpu");
+    for entry in walk(&cpu_dir) {
+        let to = gpu_dir.join(entry.strip_prefix(&cpu_dir).expect("inside"));
+        std::fs::create_dir_all(to.parent().expect("parent")).expect("dir");
+        std::fs::copy(&entry, &to).expect("copy");
+    }
+    go(&cpu_dir, &common::cpu(), true, None);
+    go(&gpu_dir, &gpu, true, None);
+    let (a, b) = (losses(&cpu_dir), losses(&gpu_dir));
+    eprintln!("losses flex {a:?} wgpu {b:?}");
+    assert_eq!((a.len(), b.len()), (3, 3));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-3 * x.abs(), "flex {x} vs wgpu {y}");
+    }
+    // one rollout step of the CPU-trained weights on both devices
+    let seq = &mrflow_app::train::load_dataset(&cfg.data.source, 6)
+        .expect("data")
+        .test
+        .sequences[0];
+    let step = |device: &burn::tensor::Device| {
+        let sim = LearnedSimulator::load(&cpu_dir, &weights_path(&cpu_dir, 3), device)
+            .unwrap_or_else(|e| panic!("{e:#}"));
+        sim.rollout(
+            &seq.positions[..6 * 400],
+            &seq.particle_type,
+            1,
+            device,
+            |_| (),
+        )
+        .unwrap_or_else(|e| panic!("{e:#}"))
+    };
+    let (p, q) = (step(&common::cpu()), step(&gpu));
+    let worst = p
+        .iter()
+        .zip(&q)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "positions differ by {worst}");
+}
+
+/// Every file under `dir`, recursively.
+#[cfg(feature = "wgpu")]
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).expect("read_dir") {
+        let p = e.expect("entry").path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}

@@ -39,6 +39,10 @@ struct Args {
     /// Stop after this many steps (resumable with --resume).
     #[arg(long)]
     max_steps: Option<u64>,
+    /// Seconds of wall time between dataset flushes (each rewrites trajectory.npz, so
+    /// long runs want a larger value).
+    #[arg(long, default_value_t = 30)]
+    flush_every: u64,
 }
 
 fn main() -> Result<()> {
@@ -55,6 +59,7 @@ fn main() -> Result<()> {
         interrupt,
         progress: !args.quiet,
         max_steps: args.max_steps,
+        flush_interval: std::time::Duration::from_secs(args.flush_every.max(1)),
         ..RunOptions::new(&args.out, &device)
     };
     let summary = if scene.multi_resolution.is_some() {
