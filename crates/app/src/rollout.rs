@@ -166,8 +166,9 @@ fn measure(
 }
 
 /// Rolls a run's model out on a split and writes `metrics.json`, `predictions.npz`
-/// (`predicted`, `truth` `[T, N, dim]` per trajectory as `predicted_<k>`, `truth_<k>`) and,
-/// when asked, `error.png` and `snapshots_<k>.png` into `opts.out`.
+/// (`predicted_<k>`, `truth_<k>` `[T, N, dim]` per trajectory), with the `hdf5` feature the
+/// predicted trajectories as a LagrangeBench dataset in `predicted/`, and, when asked,
+/// `error.png` and `snapshots_<k>.png` into `opts.out`.
 ///
 /// # Errors
 /// When the run directory or the dataset cannot be read, the split has no trajectory long
@@ -203,6 +204,7 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
         .with_context(|| format!("creating {}", opts.out.display()))?;
     let mut reports = Vec::new();
     let mut arrays: Vec<(String, Array3<f32>)> = Vec::new();
+    let mut predicted = Split::default();
     for (k, seq) in chosen {
         let n = seq.n_particles;
         let len = n * dim;
@@ -237,6 +239,14 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
             mse_per_step: m.mse_per_step,
             baseline_mse20: horizon(&b.mse_per_step, 20),
             ms_per_step: ms,
+        });
+        let mut positions = history.to_vec();
+        positions.extend_from_slice(&pred);
+        predicted.sequences.push(Sequence {
+            positions,
+            particle_type: seq.particle_type.clone(),
+            n_frames: t + steps,
+            n_particles: n,
         });
         let shape = (steps, n, dim);
         arrays.push((
@@ -280,6 +290,7 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
         z.finish()?;
         Ok(())
     })?;
+    write_predicted(opts.out, &ds, opts.split, predicted)?;
     let json = serde_json::to_string_pretty(&report)?;
     write_atomic(&opts.out.join("metrics.json"), |w| {
         Ok(w.write_all(json.as_bytes())?)
@@ -288,6 +299,36 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
         error_plot(&opts.out.join("error.png"), &report)?;
     }
     Ok(report)
+}
+
+/// The predicted trajectories (input frames, then predictions) in the LagrangeBench layout
+/// under `out/predicted/`, in the slot of the rolled-out split, so every reader of the
+/// dataset reads them.
+#[cfg(feature = "hdf5")]
+fn write_predicted(
+    out: &Path,
+    ds: &LearnDataset,
+    split: SplitName,
+    predicted: Split,
+) -> Result<()> {
+    let mut pred = LearnDataset {
+        meta: ds.meta.clone(),
+        train: Split::default(),
+        valid: Split::default(),
+        test: Split::default(),
+    };
+    match split {
+        SplitName::Train => pred.train = predicted,
+        SplitName::Valid => pred.valid = predicted,
+        SplitName::Test => pred.test = predicted,
+    }
+    crate::data::lagrangebench::write(&out.join("predicted"), &pred)
+}
+
+/// Without HDF5 the predictions are in `predictions.npz` only.
+#[cfg(not(feature = "hdf5"))]
+fn write_predicted(_: &Path, _: &LearnDataset, _: SplitName, _: Split) -> Result<()> {
+    Ok(())
 }
 
 fn error_plot(path: &Path, report: &RolloutReport) -> Result<()> {
