@@ -20,9 +20,9 @@ optimizer:
   decay_rate: 0.1
   decay_steps: 100000
 schedule:
-  steps: 3000
-  checkpoint_every: 250
+  steps: 1200
+  checkpoint_every: 100
   log_every: 25
-  validate_every: 1000
+  validate_every: 400
   validation_steps: 20
 seed: 0
