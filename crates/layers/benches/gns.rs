@@ -3,6 +3,11 @@
 //! `cargo bench --profile ci -p mrflow-layers --bench gns` (median of 5 runs after 2
 //! warm-ups; every result is read back to the host). Env `GNS_BENCH_NODES` and
 //! `GNS_BENCH_EDGES` change the graph size (default 3,200 nodes, 29,000 edges).
+//!
+//! Every op allocates its output, and glibc hands the freed [n_edge, 128] buffers (15 MB)
+//! back to the kernel, so the next allocation page-faults them in again; with
+//! `GLIBC_TUNABLES=glibc.malloc.mmap_threshold=4294967295:glibc.malloc.trim_threshold=17179869184`
+//! the forward was about 25% faster here (1.9M against 0.43M minor page faults per run).
 
 use std::time::Instant;
 
