@@ -1,13 +1,14 @@
 #![cfg(feature = "hdf5")]
 //! The LagrangeBench layout on two real datasets written by other tools
-//! (`shared/data/README.md`): content, round trip, and the errors for broken inputs.
+//! (`shared/data/README.md`, copied into `data/fixtures/` so a checkout is self-contained):
+//! content, round trip, and the errors for broken inputs.
 
 use std::path::{Path, PathBuf};
 
 use mrflow_app::data::lagrangebench::{METADATA, read, read_meta, read_split, write};
 use mrflow_app::data::{ExternalForce, LearnDataset, SplitName};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data");
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/fixtures");
 
 fn rpf() -> PathBuf {
     Path::new(DATA).join("lagrangebench_2D_RPF_3200_smoke")
@@ -355,7 +356,7 @@ fn a_dataset_mrflow_writes_reads_back_identically() {
 }
 
 /// Training runs on LagrangeBench's data: our statistics of its training split match
-/// numpy's, and a few steps on the JAX-SPH RPF-2D run in `shared/data` give a finite loss
+/// numpy's, and a few steps on the JAX-SPH RPF-2D run in `data/fixtures` give a finite loss
 /// and validation MSE.
 #[test]
 fn training_reads_the_lagrangebench_rpf_dataset() {
