@@ -9,9 +9,8 @@ use burn::tensor::Tensor;
 /// # Shapes
 /// - `per_node`, `mask`: `[n_node]`, `mask` 1 for real nodes and 0 for padding; returns `[1]`.
 pub fn masked_mean(per_node: Tensor<1>, mask: Tensor<1>) -> Tensor<1> {
-    let padding = mask.clone().lower_equal_elem(0.5);
-    let count = mask.sum().clamp_min(1.0); // [1]
-    per_node.mask_fill(padding, 0.0).sum() / count
+    let [n] = per_node.dims();
+    mrflow_graphs::masked_mean(per_node.reshape([n, 1]), mask)
 }
 
 /// Squared error summed over the components and averaged over the real nodes, as in
