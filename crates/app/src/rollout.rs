@@ -263,6 +263,7 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
                 &ds,
                 &pred,
                 truth,
+                &history[(t - 1) * len..],
                 n,
                 steps,
             )?;
@@ -360,12 +361,15 @@ fn error_plot(path: &Path, report: &RolloutReport) -> Result<()> {
     Ok(())
 }
 
-/// Ground truth and prediction side by side at three steps, coloured by speed.
+/// Ground truth and prediction side by side at three steps, coloured by speed (the first
+/// step's from the last input frame).
+#[allow(clippy::too_many_arguments)]
 fn snapshots(
     path: &Path,
     ds: &LearnDataset,
     pred: &[f32],
     truth: &[f32],
+    last_input: &[f32],
     n: usize,
     steps: usize,
 ) -> Result<()> {
@@ -380,7 +384,7 @@ fn snapshots(
         for (name, v) in [("truth", truth), ("prediction", pred)] {
             let x = &v[k * len..(k + 1) * len];
             let prev = if k == 0 {
-                x
+                last_input
             } else {
                 &v[(k - 1) * len..k * len]
             };
