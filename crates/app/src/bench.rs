@@ -165,10 +165,6 @@ pub fn bench_multires(
         live: &live,
         coarse: &coarse,
     };
-    let median = |mut t: Vec<f64>| {
-        t.sort_by(f64::total_cmp);
-        t[t.len() / 2]
-    };
     let mut plans = Vec::new();
     let mut last = None;
     for _ in 0..repeats.max(1) {

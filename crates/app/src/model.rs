@@ -141,11 +141,16 @@ impl LearnedSimulator {
 
     /// The network's output for a graph (normalised acceleration).
     pub fn predict(&self, g: &GraphsTuple) -> GnsOutput {
+        self.predict_with(&self.model, g)
+    }
+
+    /// [`LearnedSimulator::predict`] with other weights of the same network (the
+    /// inference copy a rollout takes with `valid()`).
+    fn predict_with(&self, model: &Gns, g: &GraphsTuple) -> GnsOutput {
         let f = &self.spec.features;
         let nodes = f.nodes(g, &self.spec.normaliser);
         let edges = f.edges(g);
-        self.model
-            .forward(nodes, edges, g.senders.clone(), g.receivers.clone())
+        model.forward(nodes, edges, g.senders.clone(), g.receivers.clone())
     }
 
     /// Training loss of a graph with a target: masked MSE of the normalised acceleration
@@ -251,11 +256,7 @@ impl LearnedSimulator {
         device: &Device,
         step: usize,
     ) -> Result<Vec<f32>> {
-        let g = host.to_device(device);
-        let f = &self.spec.features;
-        let nodes = f.nodes(&g, &self.spec.normaliser);
-        let edges = f.edges(&g);
-        let out = model.forward(nodes, edges, g.senders.clone(), g.receivers.clone());
+        let out = self.predict_with(model, &host.to_device(device));
         let acc = self.spec.normaliser.denormalise_acceleration(out.mean);
         let acc: Vec<f32> = acc
             .into_data()

@@ -101,7 +101,8 @@ fn mean(v: impl IntoIterator<Item = f64>) -> f64 {
     if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
-fn horizon(mse: &[f64], k: usize) -> f64 {
+/// Mean of the first `k` (or all, when fewer) per-step errors.
+pub(crate) fn horizon(mse: &[f64], k: usize) -> f64 {
     mean(mse[..k.min(mse.len())].iter().copied())
 }
 
@@ -144,7 +145,7 @@ pub fn constant_velocity(
 /// LagrangeBench's metrics of a predicted trajectory `[steps, n, dim]` against the truth,
 /// kinetic energy with LagrangeBench's particle mass `2 dx^dim`, kinetic energy and
 /// Sinkhorn every `stride` steps.
-fn measure(
+pub(crate) fn measure(
     ds: &LearnDataset,
     pred: &[f32],
     truth: &[f32],

@@ -35,9 +35,9 @@ use crate::data::loader::{BatchSource, Loader, estimate_capacity};
 use crate::data::window::statistics;
 use crate::data::{LearnDataset, SplitName};
 use crate::dataset::write_atomic;
-use crate::metrics::{MinImageBox, position_mse};
 use crate::model::{LearnedSimulator, MODEL_FORMAT, ModelSpec};
 use crate::plot::{LinePlot, Mark, Series, line_plot};
+use crate::rollout::{horizon, measure};
 
 /// Where the trajectories come from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -345,20 +345,24 @@ fn optimizer_path(run: &Path, step: u64) -> PathBuf {
         .join(format!("optimizer-{step}.bpk"))
 }
 
-/// The step and weights of a run directory's last checkpoint, if any.
-///
-/// # Errors
-/// When `state.json` exists but cannot be read.
-pub fn last_checkpoint(run: &Path) -> Result<Option<(u64, PathBuf)>> {
+/// `checkpoint/state.json` of a run directory, if any.
+fn read_state(run: &Path) -> Result<Option<State>> {
     let path = run.join(CHECKPOINT_DIR).join(STATE);
     if !path.exists() {
         return Ok(None);
     }
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let s: State =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    Ok(Some((s.step, weights_path(run, s.step))))
+    let s = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    Ok(Some(s))
+}
+
+/// The step and weights of a run directory's last checkpoint, if any.
+///
+/// # Errors
+/// When `state.json` exists but cannot be read.
+pub fn last_checkpoint(run: &Path) -> Result<Option<(u64, PathBuf)>> {
+    Ok(read_state(run)?.map(|s| (s.step, weights_path(run, s.step))))
 }
 
 /// Options of [`train`].
@@ -609,13 +613,8 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let device = opts.device.clone().autodiff();
     let (spec, start, wall0) = if opts.resume {
         let spec = ModelSpec::read(run)?;
-        match last_checkpoint(run)? {
-            Some((step, _)) => {
-                let st: State = serde_json::from_str(&std::fs::read_to_string(
-                    run.join(CHECKPOINT_DIR).join(STATE),
-                )?)?;
-                (spec, step, st.wall_s)
-            }
+        match read_state(run)? {
+            Some(st) => (spec, st.step, st.wall_s),
             None => (spec, 0, 0.0),
         }
     } else {
@@ -781,20 +780,11 @@ fn validate(
     let history = &seq.positions[..t * len];
     let pred = sim.rollout(history, &seq.particle_type, steps, device, |_| ())?;
     let truth = &seq.positions[t * len..(t + steps) * len];
-    let lo: Vec<f64> = ds.meta.bounds.iter().map(|b| b[0]).collect();
-    let hi: Vec<f64> = ds.meta.bounds.iter().map(|b| b[1]).collect();
-    let bx = MinImageBox::new(&lo, &hi, &ds.meta.periodic)?;
-    let mse: Vec<f64> = (0..steps)
-        .map(|k| {
-            let r = k * len..(k + 1) * len;
-            position_mse(&pred[r.clone()], &truth[r], &bx, None)
-        })
-        .collect::<Result<_>>()?;
-    let avg = |k: usize| mse[..k.min(mse.len())].iter().sum::<f64>() / k.min(mse.len()) as f64;
+    let mse = measure(ds, &pred, truth, seq.n_particles, false)?.mse_per_step;
     Ok(Some(MetricLine::Valid {
         step,
-        mse5: avg(5),
-        mse20: avg(20),
+        mse5: horizon(&mse, 5),
+        mse20: horizon(&mse, 20),
         steps,
     }))
 }
