@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 use std::sync::atomic::AtomicBool;
 
 use mrflow_app::data::SplitName;
-use mrflow_app::model::{LearnedSimulator, parameter_values};
+use mrflow_app::model::{Engine, LearnedSimulator, parameter_values};
 use mrflow_app::rollout::{RolloutOptions, rollout_run};
 use mrflow_app::simulate::{RunOptions, run_scene};
 use mrflow_app::train::{MetricLine, RunConfig, TrainOptions, read_metrics, train, weights_path};
@@ -101,6 +101,7 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
         device: &device,
         weights: None,
         pictures: true,
+        engine: Engine::Auto,
     })
     .unwrap_or_else(|e| panic!("{e:#}"));
     println!(
@@ -122,14 +123,34 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
     ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
-    // a rollout that blows up stops with the step: an acceleration scale beyond f32
+    // the fused CPU engine and Burn's operations roll the trained model out alike
     let mut sim = LearnedSimulator::load(&dir, &weights_path(&dir, 600), &device)
         .unwrap_or_else(|e| panic!("{e:#}"));
-    sim.spec.normaliser.acceleration_std = vec![f64::MAX; 2];
     let seq = &mrflow_app::train::load_dataset(&cfg.data.source, 6)
         .expect("data")
         .test
         .sequences[0];
+    let mut run = |engine| {
+        sim.engine = engine;
+        sim.rollout(
+            &seq.positions[..6 * 400],
+            &seq.particle_type,
+            10,
+            &device,
+            |_| (),
+        )
+        .unwrap_or_else(|e| panic!("{e:#}"))
+    };
+    let (burn, fused) = (run(Engine::Burn), run(Engine::Fused));
+    let worst = burn
+        .iter()
+        .zip(&fused)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    println!("fused vs burn engine, 10 steps: largest position difference {worst:e}");
+    assert!(worst < 1e-5, "engines differ by {worst}");
+    // a rollout that blows up stops with the step: an acceleration scale beyond f32
+    sim.spec.normaliser.acceleration_std = vec![f64::MAX; 2];
     let err = sim
         .rollout(
             &seq.positions[..6 * 400],

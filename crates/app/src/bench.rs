@@ -215,9 +215,14 @@ pub struct GnsBench {
     pub edges: usize,
     /// Model parameters.
     pub params: usize,
-    /// Median wall milliseconds per rollout step (host graph, upload, features, forward,
-    /// read-back, integration).
+    /// Median wall milliseconds per rollout step with Burn's operations (host graph,
+    /// upload, features, forward, read-back, integration).
     pub rollout_ms: f64,
+    /// The same with the fused CPU engine, on devices that have it.
+    pub fused_rollout_ms: Option<f64>,
+    /// Median milliseconds of the fused encoder and processor alone (host inputs to host
+    /// latents), on devices that have it.
+    pub fused_latents_ms: Option<f64>,
     /// Median milliseconds of the pieces of a forward pass (results read back after
     /// each): features, encoder, processor, decoder.
     pub pieces_ms: [f64; 4],
@@ -341,7 +346,8 @@ pub fn bench_gns(
         edges_per_node: capacity.edges as f64 / 1.2 / n as f64,
     };
     device.seed(0);
-    let sim = crate::model::LearnedSimulator::new(spec.clone(), device)?;
+    let mut sim = crate::model::LearnedSimulator::new(spec.clone(), device)?;
+    sim.engine = crate::model::Engine::Burn;
     let params = sim.model.num_params();
     // host graph
     let mut graph_ms = Vec::new();
@@ -366,6 +372,38 @@ pub fn bench_gns(
     // pieces of the forward pass
     let model = sim.model.valid();
     let g = host.to_device(device);
+    let (mut fused_rollout_ms, mut fused_latents_ms) = (None, None);
+    if mrflow_layers::fused::supports(device) {
+        sim.engine = crate::model::Engine::Fused;
+        let mut rollout = Vec::new();
+        for r in 0..repeats + 1 {
+            let t = Instant::now();
+            sim.rollout(&frames, &types, 1, device, |_| ())?;
+            if r > 0 {
+                rollout.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        let fused = mrflow_layers::FusedGns::new(&model);
+        let host_values = |t: burn::tensor::Tensor<2>| -> Result<Vec<f32>> {
+            t.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .map_err(|e| anyhow::anyhow!("reading features back: {e:?}"))
+        };
+        let nodes = host_values(features.nodes(&g, &normaliser))?;
+        let edges = host_values(features.edges(&g))?;
+        let (senders, receivers) = (&host.senders[..host.n_edge], &host.receivers[..host.n_edge]);
+        let mut latents = Vec::new();
+        for r in 0..repeats + 1 {
+            let t = Instant::now();
+            std::hint::black_box(fused.latents(&nodes, &edges, senders, receivers));
+            if r > 0 {
+                latents.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        fused_rollout_ms = Some(median(rollout));
+        fused_latents_ms = Some(median(latents));
+    }
     let mut pieces = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     for r in 0..repeats + 1 {
         let t = Instant::now();
@@ -423,6 +461,8 @@ pub fn bench_gns(
         edges: host.n_edge,
         params,
         rollout_ms: median(rollout_ms),
+        fused_rollout_ms,
+        fused_latents_ms,
         pieces_ms: pieces.map(median),
         graph_ms: median(graph_ms),
         train_s: median(train_s),

@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use mrflow_graphs::{Capacity, GraphsTuple, HostGraph, PeriodicBox};
 use mrflow_layers::featurize::{Features, Normaliser};
-use mrflow_layers::{DecoderKind, Gns, GnsConfig, GnsOutput, gaussian_nll, masked_mse};
+use mrflow_layers::{
+    DecoderKind, FusedGns, Gns, GnsConfig, GnsOutput, fused, gaussian_nll, masked_mse,
+};
 
 use crate::data::loader::rollout_graph;
 use crate::data::window::periodic_box;
@@ -86,6 +88,34 @@ impl ModelSpec {
     }
 }
 
+/// How a rollout evaluates the network.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Engine {
+    /// `fused` on the flex CPU device, `burn` elsewhere.
+    #[default]
+    Auto,
+    /// Burn's tensor operations, on any device.
+    Burn,
+    /// The encoder and processor fused tile by tile on the CPU
+    /// ([`mrflow_layers::fused`]); the flex device only.
+    Fused,
+}
+
+impl Engine {
+    /// Whether a rollout on `device` takes the fused path.
+    ///
+    /// # Errors
+    /// `fused` on a device other than flex.
+    pub fn fused_on(self, device: &Device) -> Result<bool> {
+        match self {
+            Self::Auto => Ok(fused::supports(device)),
+            Self::Burn => Ok(false),
+            Self::Fused if fused::supports(device) => Ok(true),
+            Self::Fused => bail!("the fused engine runs on the flex CPU device, not on {device:?}"),
+        }
+    }
+}
+
 /// A model with its features and normalisation.
 #[derive(Debug)]
 pub struct LearnedSimulator {
@@ -93,6 +123,8 @@ pub struct LearnedSimulator {
     pub spec: ModelSpec,
     /// The network.
     pub model: Gns,
+    /// How rollouts evaluate the network (default: [`Engine::Auto`]).
+    pub engine: Engine,
     bx: PeriodicBox,
 }
 
@@ -110,7 +142,12 @@ impl LearnedSimulator {
             spec.meta.dim,
             device,
         );
-        Ok(Self { spec, model, bx })
+        Ok(Self {
+            spec,
+            model,
+            engine: Engine::default(),
+            bx,
+        })
     }
 
     /// The model of a run directory: `model.json` and the weights in `weights`.
@@ -207,6 +244,7 @@ impl LearnedSimulator {
             );
         }
         let model = self.model.valid();
+        let fused = self.engine.fused_on(device)?.then(|| FusedGns::new(&model));
         let mut window = history.to_vec();
         let mut capacity = self.rollout_capacity(n);
         let mut out = Vec::with_capacity(steps * n * dim);
@@ -239,7 +277,7 @@ impl LearnedSimulator {
                     },
                 }
             };
-            let next = self.integrate(&model, &host, device, step)?;
+            let next = self.integrate(&model, fused.as_ref(), &host, device, step)?;
             window.drain(..n * dim);
             window.extend_from_slice(&next);
             out.extend_from_slice(&next);
@@ -248,15 +286,32 @@ impl LearnedSimulator {
         Ok(out)
     }
 
-    /// One semi-implicit Euler step from a graph: the next positions `[n, dim]`.
+    /// One semi-implicit Euler step from a graph: the next positions `[n, dim]`, with the
+    /// network on the fused CPU path when `fused` is given.
     fn integrate(
         &self,
         model: &Gns,
+        fused: Option<&FusedGns>,
         host: &HostGraph,
         device: &Device,
         step: usize,
     ) -> Result<Vec<f32>> {
-        let out = self.predict_with(model, &host.to_device(device));
+        let g = host.to_device(device);
+        let out = match fused {
+            Some(fused) => {
+                let f = &self.spec.features;
+                let (senders, receivers) =
+                    (&host.senders[..host.n_edge], &host.receivers[..host.n_edge]);
+                fused.forward(
+                    model,
+                    f.nodes(&g, &self.spec.normaliser),
+                    f.edges(&g),
+                    senders,
+                    receivers,
+                )
+            }
+            None => self.predict_with(model, &g),
+        };
         let acc = self.spec.normaliser.denormalise_acceleration(out.mean);
         let acc: Vec<f32> = acc
             .into_data()

@@ -18,7 +18,7 @@ use crate::dataset::write_atomic;
 use crate::metrics::{
     MinImageBox, RolloutMetrics, RolloutMetricsConfig, lagrangebench_ekin_mass, rollout_metrics,
 };
-use crate::model::LearnedSimulator;
+use crate::model::{Engine, LearnedSimulator};
 use crate::plot::{LinePlot, Mark, ParticlePlot, Series, line_plot, panels};
 use crate::train::{CONFIG_YAML, RunConfig, last_checkpoint, load_dataset};
 
@@ -44,6 +44,8 @@ pub struct RolloutOptions<'a> {
     pub weights: Option<PathBuf>,
     /// Draw the pictures.
     pub pictures: bool,
+    /// How the network is evaluated.
+    pub engine: Engine,
 }
 
 /// Metrics of one rolled-out trajectory.
@@ -183,7 +185,8 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
             None => bail!("{} holds no checkpoint yet", opts.run.display()),
         },
     };
-    let sim = LearnedSimulator::load(opts.run, &weights, opts.device)?;
+    let mut sim = LearnedSimulator::load(opts.run, &weights, opts.device)?;
+    sim.engine = opts.engine;
     let ds = load_dataset(&cfg.data.source, cfg.data.input_frames)?;
     let split: &Split = ds.split(opts.split);
     let t = sim.spec.input_frames;

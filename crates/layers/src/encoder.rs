@@ -27,6 +27,16 @@ impl Encoder {
         ]
     }
 
+    /// The node MLP `f_node -> latent`.
+    pub fn node_mlp(&self) -> &Mlp {
+        &self.node
+    }
+
+    /// The edge MLP `f_edge -> latent`.
+    pub fn edge_mlp(&self) -> &Mlp {
+        &self.edge
+    }
+
     /// An encoder with fresh weights.
     pub fn new(
         f_node: usize,

@@ -49,6 +49,8 @@ pub mod encoder;
 pub mod error;
 /// Input features (only those a scene needs) and their normalisation.
 pub mod featurize;
+/// The encoder and processor fused tile by tile on the CPU, for fast rollouts.
+pub mod fused;
 /// Per-node Gaussians with a Cholesky-factored covariance and their likelihood.
 pub mod gaussian;
 /// The whole model and its configuration.
@@ -67,6 +69,7 @@ pub use aggregate::{AGGREGATE_CHUNK, aggregate};
 pub use decoder::{Decoder, DecoderKind};
 pub use encoder::Encoder;
 pub use error::LayersError;
+pub use fused::FusedGns;
 pub use gaussian::{
     DIAGONAL_FLOOR, cholesky_factor, cholesky_len, covariance, gaussian_nll, gaussian_nll_per_node,
 };

@@ -13,6 +13,10 @@ use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
+/// Epsilon of every output LayerNorm (Burn's and Haiku's default), named so that the fused
+/// CPU path ([`crate::fused`]) normalises exactly as [`burn::nn::LayerNorm`] does.
+pub const LAYER_NORM_EPSILON: f64 = 1e-5;
+
 /// The shape of an [`Mlp`].
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct MlpConfig {
@@ -99,9 +103,11 @@ impl MlpConfig {
             .iter()
             .map(|&(i, o)| linear(i, o, i, true, device))
             .collect();
-        let norm = self
-            .layer_norm
-            .then(|| LayerNormConfig::new(self.d_out).init(device));
+        let norm = self.layer_norm.then(|| {
+            LayerNormConfig::new(self.d_out)
+                .with_epsilon(LAYER_NORM_EPSILON)
+                .init(device)
+        });
         Mlp {
             input,
             layers,
@@ -159,6 +165,16 @@ impl Mlp {
     /// Number of input blocks.
     pub fn num_blocks(&self) -> usize {
         self.input.len()
+    }
+
+    /// The Linear layers after the first, each applied after a ReLU.
+    pub fn hidden(&self) -> &[Linear] {
+        &self.layers
+    }
+
+    /// The output LayerNorm (epsilon [`LAYER_NORM_EPSILON`]), if any.
+    pub fn norm(&self) -> Option<&LayerNorm> {
+        self.norm.as_ref()
     }
 
     /// The rest of the MLP after its first layer: `pre` is the first layer's output before

@@ -155,24 +155,30 @@ fn main() -> Result<()> {
                  ratios against the first device"
             );
             println!(
-                "| device | nodes | edges | params | rollout ms/step | graph (host) ms | features / encoder / processor / decoder ms | train s/step | train steps/s | rollout vs first | train vs first |"
+                "| device | nodes | edges | params | rollout ms/step (burn) | rollout ms/step (fused) | fused vs burn | graph (host) ms | features / encoder / processor / decoder ms (burn) | encoder + processor ms (fused) | train s/step | train steps/s | rollout (burn) vs first | train vs first |"
             );
-            println!("|---|---|---|---|---|---|---|---|---|---|---|");
+            println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
             let mut base: Option<(f64, f64)> = None;
+            let or_dash = |v: Option<f64>, digits: usize| {
+                v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
+            };
             for d in devices {
                 let r = bench_gns(gns, &d.device()?, repeats)?;
                 let b = *base.get_or_insert((r.rollout_ms, r.train_s));
                 println!(
-                    "| {d:?} | {} | {} | {} | {:.1} | {:.1} | {:.1} / {:.1} / {:.1} / {:.1} | {:.3} | {:.2} | {:.2} | {:.2} |",
+                    "| {d:?} | {} | {} | {} | {:.1} | {} | {} | {:.1} | {:.1} / {:.1} / {:.1} / {:.1} | {} | {:.3} | {:.2} | {:.2} | {:.2} |",
                     r.nodes,
                     r.edges,
                     r.params,
                     r.rollout_ms,
+                    or_dash(r.fused_rollout_ms, 1),
+                    or_dash(r.fused_rollout_ms.map(|f| f / r.rollout_ms), 3),
                     r.graph_ms,
                     r.pieces_ms[0],
                     r.pieces_ms[1],
                     r.pieces_ms[2],
                     r.pieces_ms[3],
+                    or_dash(r.fused_latents_ms, 1),
                     r.train_s,
                     1.0 / r.train_s,
                     r.rollout_ms / b.0,

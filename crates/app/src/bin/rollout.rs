@@ -7,6 +7,7 @@ use clap::Parser;
 
 use mrflow_app::data::SplitName;
 use mrflow_app::device::DeviceArg;
+use mrflow_app::model::Engine;
 use mrflow_app::rollout::{RolloutOptions, rollout_run};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -40,6 +41,11 @@ struct Args {
     /// Device.
     #[arg(long, value_enum, default_value = "flex")]
     device: DeviceArg,
+    /// How the network runs: `fused` (the flex device only) computes the encoder and
+    /// processor tile by tile on the CPU, `burn` with Burn's operations, `auto` picks `fused`
+    /// on flex.
+    #[arg(long, value_enum, default_value = "auto")]
+    engine: Engine,
     /// No pictures and no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -63,6 +69,7 @@ fn main() -> Result<()> {
         device: &device,
         weights: args.weights,
         pictures: !args.quiet,
+        engine: args.engine,
     })?;
     println!(
         "{} split: MSE5 {:.3e}  MSE20 {:.3e}  MSE_all {:.3e}  Ekin MSE {:.3e}  Sinkhorn {:.3e}  \
