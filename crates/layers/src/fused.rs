@@ -97,17 +97,89 @@ fn host_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 }
 
 /// Copies `bias` into each of the first `rows` rows of `dst`.
+#[inline(always)]
 fn fill_rows(dst: &mut [f32], bias: &[f32], rows: usize) {
     for row in dst[..rows * bias.len()].chunks_exact_mut(bias.len()) {
         row.copy_from_slice(bias);
     }
 }
 
+#[inline(always)]
 fn relu_in_place(x: &mut [f32]) {
     for v in x {
         *v = v.max(0.0);
     }
 }
+
+/// Vector extensions [`simd_dispatch`] compiles for (x86-64; elsewhere only `Baseline`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Simd {
+    Avx512,
+    Avx2,
+    Baseline,
+}
+
+impl Simd {
+    /// The widest the CPU has.
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") && has!("avx512vl") && has!("avx512dq") && has!("fma") {
+                return Self::Avx512;
+            }
+            if has!("avx2") && has!("fma") {
+                return Self::Avx2;
+            }
+        }
+        Self::Baseline
+    }
+}
+
+/// Defines a function `$run(simd, this, args)` that calls the `#[inline(always)]` method
+/// `this.$body(args)` from a copy compiled for the extension `simd` (which the CPU must
+/// have, [`Simd::detect`]): the element-wise loops inlined into `$body` (bias, ReLU, LayerNorm, gathers,
+/// residuals) then use the wide vectors, though the crate is compiled for baseline x86-64.
+/// The matrix products choose their kernels themselves (gemm).
+macro_rules! simd_dispatch {
+    ($(#[$doc:meta])* $run:ident => $ty:ty, $body:ident($($arg:ident: $argty:ty),*)) => {
+        $(#[$doc])*
+        fn $run(simd: Simd, this: &$ty, $($arg: $argty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
+                fn avx512(this: &$ty, $($arg: $argty),*) {
+                    this.$body($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                fn avx2(this: &$ty, $($arg: $argty),*) {
+                    this.$body($($arg),*)
+                }
+                match simd {
+                    // SAFETY: the CPU has every feature the copy is compiled for: `simd` is
+                    // at most what Simd::detect found.
+                    Simd::Avx512 => return unsafe { avx512(this, $($arg),*) },
+                    // SAFETY: as above.
+                    Simd::Avx2 => return unsafe { avx2(this, $($arg),*) },
+                    Simd::Baseline => {}
+                }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = simd;
+            this.$body($($arg),*)
+        }
+    };
+}
+
+simd_dispatch!(
+    /// [`FusedGns::encode_chunk`] with the widest vectors the CPU has.
+    encode_chunk => FusedGns, encode_chunk(layout: &Layout, inputs: &Inputs<'_>, s: &mut Scratch, chunk: Chunk<'_>)
+);
+
+simd_dispatch!(
+    /// [`Step::chunk`] with the widest vectors the CPU has.
+    step_chunk => Step<'_>, chunk(s: &mut Scratch, chunk: Chunk<'_>)
+);
 
 /// A Linear layer on the host: `y = x W + b` with `W` row-major `[d_in, d_out]` (Burn's
 /// layout) and a zero bias where the layer has none.
@@ -149,18 +221,37 @@ impl Norm {
         Self { gamma, beta }
     }
 
+    #[inline(always)]
     fn apply(&self, x: &mut [f32], rows: usize) {
         let d = self.gamma.len();
         let eps = LAYER_NORM_EPSILON as f32;
         for row in x[..rows * d].chunks_exact_mut(d) {
-            let mean = row.iter().sum::<f32>() / d as f32;
-            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
+            let mean = lane_sum(row, |v| v) / d as f32;
+            let var = lane_sum(row, |v| (v - mean) * (v - mean)) / d as f32;
             let inv = 1.0 / (var + eps).sqrt();
             for ((v, g), b) in row.iter_mut().zip(&self.gamma).zip(&self.beta) {
                 *v = (*v - mean) * inv * g + b;
             }
         }
     }
+}
+
+/// Lanes of [`lane_sum`]'s partial sums.
+const LANES: usize = 16;
+
+/// `sum of f(v)` over `x`, in [`LANES`] interleaved partial sums so that the compiler can
+/// keep them in one vector register (a plain `sum` is a serial chain of additions).
+#[inline(always)]
+fn lane_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let chunks = x.chunks_exact(LANES);
+    let tail: f32 = chunks.remainder().iter().map(|&v| f(v)).sum();
+    for chunk in chunks {
+        for (a, &v) in acc.iter_mut().zip(chunk) {
+            *a += f(v);
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// An [`Mlp`] on the host: the first layer in its input blocks, the rest as dense layers.
@@ -199,11 +290,13 @@ impl FusedMlp {
     }
 
     /// `pre[rows, width] = bias`, the start of the first layer.
+    #[inline(always)]
     fn start(&self, pre: &mut [f32], rows: usize) {
         fill_rows(pre, &self.input[0].bias, rows);
     }
 
     /// `pre += x W_block`, one input block of the first layer.
+    #[inline(always)]
     fn add_block(&self, block: usize, pre: &mut [f32], x: &[f32], rows: usize) {
         let l = &self.input[block];
         matmul_add(pre, x, &l.weight, rows, l.d_in, l.d_out);
@@ -211,6 +304,7 @@ impl FusedMlp {
 
     /// The rest of the MLP after the first layer's pre-activation in `a`: the output
     /// `[rows, d_out]` ends in `a`; `b` is scratch.
+    #[inline(always)]
     fn finish(&self, rows: usize, a: &mut Vec<f32>, b: &mut Vec<f32>) {
         for layer in &self.hidden {
             relu_in_place(&mut a[..rows * layer.d_in]);
@@ -261,6 +355,7 @@ struct Scratch {
 }
 
 impl Scratch {
+    #[inline(always)]
     fn reserve(&mut self, rows: usize, width: usize) {
         for buf in [&mut self.a, &mut self.b, &mut self.c, &mut self.agg] {
             if buf.len() < rows * width {
@@ -356,6 +451,89 @@ fn split_rows(
     out
 }
 
+/// The featurised inputs of [`FusedGns::latents`].
+struct Inputs<'a> {
+    /// `[n_node, f_node]`.
+    nodes: &'a [f32],
+    /// `[n_edge, f_edge]`, in the original edge order.
+    edges: &'a [f32],
+    f_node: usize,
+    f_edge: usize,
+}
+
+/// One chunk's rows: nodes `n0..n1`, their latents and those of the edges they receive.
+struct Chunk<'a> {
+    n0: usize,
+    n1: usize,
+    /// `[n1 - n0, latent]`.
+    h: &'a mut [f32],
+    /// `[incoming edges, latent]`, sorted by receiver.
+    e: &'a mut [f32],
+}
+
+/// What every chunk of one message-passing step reads.
+struct Step<'a> {
+    layer: &'a FusedLayer,
+    layout: &'a Layout,
+    /// `h [W_s | W_r]` of every node, `[n_node, 2 width]`.
+    projections: &'a [f32],
+    latent: usize,
+    /// The last step, whose edge residual nobody reads.
+    last: bool,
+}
+
+impl Step<'_> {
+    /// The step on one chunk: edge MLP, edge residual, aggregation, node MLP, node residual.
+    #[inline(always)]
+    fn chunk(&self, s: &mut Scratch, chunk: Chunk) {
+        let Chunk { n0, n1, h, e } = chunk;
+        let (layout, latent) = (self.layout, self.latent);
+        let edge = &self.layer.edge;
+        let width = edge.width();
+        let (e0, e1) = (layout.offsets[n0], layout.offsets[n1]);
+        let (ne, nn) = (e1 - e0, n1 - n0);
+        // edge MLP: b + P_s[senders] + P_r[receivers] + e W_e
+        let bias = &edge.input[0].bias;
+        for (t, row) in s.a[..ne * width].chunks_exact_mut(width).enumerate() {
+            let ps = layout.senders[e0 + t] * 2 * width;
+            let pr = layout.receivers[e0 + t] * 2 * width + width;
+            let (ps, pr) = (
+                &self.projections[ps..ps + width],
+                &self.projections[pr..pr + width],
+            );
+            for (((o, b), s), r) in row.iter_mut().zip(bias).zip(ps).zip(pr) {
+                *o = b + s + r;
+            }
+        }
+        edge.add_block(0, &mut s.a, e, ne);
+        edge.finish(ne, &mut s.a, &mut s.b);
+        let messages = &s.a[..ne * latent];
+        // sum onto the receivers, which are this chunk's nodes in order
+        let agg = &mut s.agg[..nn * latent];
+        agg.fill(0.0);
+        for (t, m) in messages.chunks_exact(latent).enumerate() {
+            let r = layout.receivers[e0 + t] - n0;
+            for (a, v) in agg[r * latent..(r + 1) * latent].iter_mut().zip(m) {
+                *a += v;
+            }
+        }
+        if !self.last {
+            for (x, m) in e.iter_mut().zip(messages) {
+                *x += m;
+            }
+        }
+        // node MLP on [h, agg] and the node residual
+        let node = &self.layer.node;
+        node.start(&mut s.c, nn);
+        node.add_block(0, &mut s.c, h, nn);
+        node.add_block(1, &mut s.c, &s.agg, nn);
+        node.finish(nn, &mut s.c, &mut s.b);
+        for (x, u) in h.iter_mut().zip(&s.c) {
+            *x += u;
+        }
+    }
+}
+
 /// The encoder and processor of a [`Gns`] with their weights on the host, for the fused CPU
 /// path (module docs). Built once per rollout from the model it mirrors.
 pub struct FusedGns {
@@ -364,6 +542,8 @@ pub struct FusedGns {
     layers: Vec<FusedLayer>,
     repeat: usize,
     latent: usize,
+    /// Vector extension of the element-wise loops (the widest the CPU has).
+    simd: Simd,
 }
 
 impl FusedGns {
@@ -383,6 +563,7 @@ impl FusedGns {
                 .collect(),
             repeat: processor.repeat(),
             latent,
+            simd: Simd::detect(),
         }
     }
 
@@ -447,26 +628,20 @@ impl FusedGns {
         // encoder, in the sorted edge order
         let mut h = vec![0.0f32; n_node * latent];
         let mut e = vec![0.0f32; n_edge * latent];
+        let inputs = Inputs {
+            nodes,
+            edges,
+            f_node,
+            f_edge,
+        };
         split_rows(&mut h, node_ranges(), latent)
             .into_par_iter()
             .zip(split_rows(&mut e, edge_ranges(), latent))
             .zip(layout.chunks.par_iter())
             .for_each_init(Scratch::default, |s, ((h, e), &(n0, n1))| {
                 s.reserve(rows, width);
-                let (e0, e1) = (layout.offsets[n0], layout.offsets[n1]);
-                let mlp = &self.node_encoder;
-                mlp.start(&mut s.a, n1 - n0);
-                mlp.add_block(0, &mut s.a, &nodes[n0 * f_node..n1 * f_node], n1 - n0);
-                mlp.finish(n1 - n0, &mut s.a, &mut s.b);
-                h.copy_from_slice(&s.a[..h.len()]);
-                for (row, &orig) in s.c.chunks_exact_mut(f_edge).zip(&layout.order[e0..e1]) {
-                    row.copy_from_slice(&edges[orig * f_edge..(orig + 1) * f_edge]);
-                }
-                let mlp = &self.edge_encoder;
-                mlp.start(&mut s.a, e1 - e0);
-                mlp.add_block(0, &mut s.a, &s.c, e1 - e0);
-                mlp.finish(e1 - e0, &mut s.a, &mut s.b);
-                e.copy_from_slice(&s.a[..e.len()]);
+                let chunk = Chunk { n0, n1, h, e };
+                encode_chunk(self.simd, self, &layout, &inputs, s, chunk);
             });
 
         let steps = self.layers.len() * self.repeat;
@@ -486,6 +661,33 @@ impl FusedGns {
             );
         }
         h
+    }
+
+    /// The encoder on one chunk: its nodes' latents and, gathered in sorted order, the
+    /// latents of the edges they receive.
+    #[inline(always)]
+    fn encode_chunk(&self, layout: &Layout, inputs: &Inputs, s: &mut Scratch, chunk: Chunk) {
+        let Chunk { n0, n1, h, e } = chunk;
+        let (f_node, f_edge) = (inputs.f_node, inputs.f_edge);
+        let (e0, e1) = (layout.offsets[n0], layout.offsets[n1]);
+        let mlp = &self.node_encoder;
+        mlp.start(&mut s.a, n1 - n0);
+        mlp.add_block(
+            0,
+            &mut s.a,
+            &inputs.nodes[n0 * f_node..n1 * f_node],
+            n1 - n0,
+        );
+        mlp.finish(n1 - n0, &mut s.a, &mut s.b);
+        h.copy_from_slice(&s.a[..h.len()]);
+        for (row, &orig) in s.c.chunks_exact_mut(f_edge).zip(&layout.order[e0..e1]) {
+            row.copy_from_slice(&inputs.edges[orig * f_edge..(orig + 1) * f_edge]);
+        }
+        let mlp = &self.edge_encoder;
+        mlp.start(&mut s.a, e1 - e0);
+        mlp.add_block(0, &mut s.a, &s.c, e1 - e0);
+        mlp.finish(e1 - e0, &mut s.a, &mut s.b);
+        e.copy_from_slice(&s.a[..e.len()]);
     }
 
     /// One message-passing step on every chunk; `last` skips the edge residual.
@@ -511,7 +713,13 @@ impl FusedGns {
                 let rows = h.len() / latent;
                 matmul_add(p, h, &layer.sender_receiver, rows, latent, 2 * width);
             });
-        let projections: &[f32] = projections;
+        let step = Step {
+            layer,
+            layout,
+            projections,
+            latent,
+            last,
+        };
         let rows = layout.max_rows();
         let buf = self.max_width();
         let node_ranges = layout.chunks.iter().copied();
@@ -525,46 +733,8 @@ impl FusedGns {
             .zip(layout.chunks.par_iter())
             .for_each_init(Scratch::default, |s, ((h, e), &(n0, n1))| {
                 s.reserve(rows, buf);
-                let (e0, e1) = (layout.offsets[n0], layout.offsets[n1]);
-                let ne = e1 - e0;
-                let nn = n1 - n0;
-                // edge MLP: b + P_s[senders] + P_r[receivers] + e W_e
-                let edge = &layer.edge;
-                let bias = &edge.input[0].bias;
-                for (t, row) in s.a[..ne * width].chunks_exact_mut(width).enumerate() {
-                    let ps = layout.senders[e0 + t] * 2 * width;
-                    let pr = layout.receivers[e0 + t] * 2 * width + width;
-                    let (ps, pr) = (&projections[ps..ps + width], &projections[pr..pr + width]);
-                    for (((o, b), s), r) in row.iter_mut().zip(bias).zip(ps).zip(pr) {
-                        *o = b + s + r;
-                    }
-                }
-                edge.add_block(0, &mut s.a, e, ne);
-                edge.finish(ne, &mut s.a, &mut s.b);
-                let messages = &s.a[..ne * latent];
-                // sum onto the receivers, which are this chunk's nodes in order
-                let agg = &mut s.agg[..nn * latent];
-                agg.fill(0.0);
-                for (t, m) in messages.chunks_exact(latent).enumerate() {
-                    let r = layout.receivers[e0 + t] - n0;
-                    for (a, v) in agg[r * latent..(r + 1) * latent].iter_mut().zip(m) {
-                        *a += v;
-                    }
-                }
-                if !last {
-                    for (x, m) in e.iter_mut().zip(messages) {
-                        *x += m;
-                    }
-                }
-                // node MLP on [h, agg] and the node residual
-                let node = &layer.node;
-                node.start(&mut s.c, nn);
-                node.add_block(0, &mut s.c, h, nn);
-                node.add_block(1, &mut s.c, &s.agg, nn);
-                node.finish(nn, &mut s.c, &mut s.b);
-                for (x, u) in h.iter_mut().zip(&s.c) {
-                    *x += u;
-                }
+                let chunk = Chunk { n0, n1, h, e };
+                step_chunk(self.simd, &step, s, chunk);
             });
     }
 
@@ -777,6 +947,41 @@ mod tests {
                 .all(|(a, b)| a.to_bits() == b.to_bits())
         );
         assert!(one.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn latents_are_bitwise_the_same_with_every_vector_extension() {
+        // the loops fix their summation order (lane_sum), so the vector width cannot change
+        // a bit
+        let device = Device::flex();
+        let g = RandomGraph::new(300, 2000, 7, 3, 12, &device);
+        let m = model(
+            GnsConfig {
+                latent: 16,
+                processor: WeightMode::Independent { layers: 2 },
+                ..GnsConfig::default()
+            },
+            7,
+            3,
+            13,
+        );
+        let (nodes, edges) = (host(g.nodes.clone()), host(g.edges.clone()));
+        let (s, r) = (indices(&g.senders_host), indices(&g.receivers_host));
+        let mut fused = FusedGns::new(&m);
+        let best = fused.simd;
+        let reference = fused.latents(&nodes, &edges, &s, &r);
+        let levels = [Simd::Avx512, Simd::Avx2, Simd::Baseline];
+        let available = levels.iter().skip_while(|&&l| l != best);
+        for &level in available {
+            fused.simd = level;
+            let out = fused.latents(&nodes, &edges, &s, &r);
+            assert!(
+                out.iter()
+                    .zip(&reference)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{level:?} differs from {best:?}"
+            );
+        }
     }
 
     #[test]
