@@ -232,10 +232,12 @@ pub struct GnsBench {
     pub train_s: f64,
 }
 
+/// LagrangeBench's RPF-2D connectivity radius.
+pub const RPF_BENCHMARK_RADIUS: f64 = 0.036;
+
 /// A jittered RPF lattice (dx = 0.025, 40 x 80 = 3,200 particles in the periodic 1 x 2
-/// box, jitter 0.1 dx) moving with a shear: six frames of history, the LagrangeBench
-/// RPF-2D connectivity radius 0.036.
-pub fn rpf_benchmark_state() -> (crate::data::DatasetMeta, Vec<f32>, Vec<i32>) {
+/// box, jitter 0.1 dx) moving with a shear: six frames of history, connectivity `radius`.
+pub fn rpf_benchmark_state(radius: f64) -> (crate::data::DatasetMeta, Vec<f32>, Vec<i32>) {
     use rand::{Rng, SeedableRng};
     let (nx, ny, dx) = (40usize, 80usize, 0.025f64);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
@@ -264,7 +266,7 @@ pub fn rpf_benchmark_state() -> (crate::data::DatasetMeta, Vec<f32>, Vec<i32>) {
         periodic: vec![true, true],
         dt: 0.05,
         dx,
-        connectivity_radius: 0.036,
+        connectivity_radius: radius,
         external_force: Some(crate::data::ExternalForce::ReversePoiseuille { magnitude: 1.0 }),
         stats: None,
     };
@@ -282,17 +284,24 @@ fn read_back(t: burn::tensor::Tensor<2>) {
 }
 
 /// Times rollout steps, the pieces of a forward pass and training steps of `gns` on the
-/// RPF benchmark state, `repeats` times each after one warm-up.
+/// RPF benchmark state with connectivity `radius`, `repeats` times each after one warm-up.
+///
+/// # Errors
+/// A radius that is not positive, or a failure of the model or graph.
 pub fn bench_gns(
     gns: mrflow_layers::GnsConfig,
+    radius: f64,
     device: &Device,
     repeats: usize,
 ) -> Result<GnsBench> {
+    if !(radius.is_finite() && radius > 0.0) {
+        anyhow::bail!("the connectivity radius must be positive and finite, got {radius}");
+    }
     use burn::module::Module;
     use burn::optim::{AdamConfig, GradientsParams};
     use mrflow_layers::featurize::{Features, Normaliser};
 
-    let (meta, frames, types) = rpf_benchmark_state();
+    let (meta, frames, types) = rpf_benchmark_state(radius);
     let n = types.len();
     let features = Features {
         dim: 2,

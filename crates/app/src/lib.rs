@@ -4,6 +4,13 @@
 //! The binaries (`src/bin/*`) are argument parsing plus one call into this library.
 #![warn(missing_docs)]
 
+/// The allocator of every mrflow binary (and test) that links this crate. Burn's CPU
+/// backend allocates a fresh 10-15 MB buffer per tensor operation of the learned simulator;
+/// glibc serves those with mmap and returns them at free, so each op faults its pages in
+/// anew (about a quarter of a training step). mimalloc keeps them for reuse.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Benchmarks.
 pub mod bench;
 /// Learning datasets: windows, statistics, LagrangeBench layout.

@@ -53,6 +53,9 @@ enum What {
         /// Latent width.
         #[arg(long, default_value_t = 128)]
         latent: usize,
+        /// Connectivity radius (LagrangeBench RPF-2D: 0.036; 0.044 gives about 29k edges).
+        #[arg(long, default_value_t = mrflow_app::bench::RPF_BENCHMARK_RADIUS)]
+        radius: f64,
     },
     /// Split/merge pass (host plan, device apply) against a dual-resolution solver step.
     Multires {
@@ -139,6 +142,7 @@ fn main() -> Result<()> {
             repeats,
             layers,
             latent,
+            radius,
         } => {
             let devices = if device.is_empty() {
                 available()
@@ -151,7 +155,7 @@ fn main() -> Result<()> {
                 ..Default::default()
             };
             println!(
-                "GNS-{layers}-{latent}, 3,200 RPF particles, connectivity radius 0.036, f32; \
+                "GNS-{layers}-{latent}, 3,200 RPF particles, connectivity radius {radius}, f32; \
                  ratios against the first device"
             );
             println!(
@@ -163,7 +167,7 @@ fn main() -> Result<()> {
                 v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
             };
             for d in devices {
-                let r = bench_gns(gns, &d.device()?, repeats)?;
+                let r = bench_gns(gns, radius, &d.device()?, repeats)?;
                 let b = *base.get_or_insert((r.rollout_ms, r.train_s));
                 println!(
                     "| {d:?} | {} | {} | {} | {:.1} | {} | {} | {:.1} | {:.1} / {:.1} / {:.1} / {:.1} | {} | {:.3} | {:.2} | {:.2} | {:.2} |",
