@@ -14,6 +14,28 @@ pub enum DeviceArg {
 }
 
 impl DeviceArg {
+    /// The name `BURN_DEVICE` gives this backend.
+    pub fn burn_name(self) -> &'static str {
+        match self {
+            DeviceArg::Flex => "flex",
+            DeviceArg::Wgpu => "wgpu",
+        }
+    }
+
+    /// Makes this backend Burn's `Device::default()`, unless the user set `BURN_DEVICE`.
+    /// burn-optim 0.22.1 loads a saved optimizer state onto `Device::default()`, which is
+    /// wgpu whenever the build has it: a resumed flex run would start wgpu for nothing.
+    ///
+    /// # Safety
+    /// Sets an environment variable: call it first thing in `main`, before any other thread
+    /// runs (`std::env::set_var`).
+    pub unsafe fn make_default(self) {
+        if std::env::var_os("BURN_DEVICE").is_none() {
+            // SAFETY: the caller guarantees that no other thread runs.
+            unsafe { std::env::set_var("BURN_DEVICE", self.burn_name()) };
+        }
+    }
+
     /// The Burn device.
     pub fn device(self) -> Result<Device> {
         match self {

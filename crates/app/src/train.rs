@@ -649,6 +649,9 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         sim = LearnedSimulator::load(run, &weights_path(run, start), &device)?;
         let bytes = std::fs::read(optimizer_path(run, start))
             .with_context(|| format!("reading {}", optimizer_path(run, start).display()))?;
+        // burn-optim puts the state on Device::default() (the train binary makes that the
+        // training device, DeviceArg::make_default); it moves to the parameters' device at the
+        // next step either way
         optim = optim
             .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
             .map_err(|e| anyhow::anyhow!("loading the optimizer state: {e:?}"))?;

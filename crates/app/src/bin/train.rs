@@ -35,8 +35,10 @@ struct Args {
 }
 
 fn main() -> Result<()> {
-    mrflow_app::init_logging();
     let args = Args::parse();
+    // SAFETY: first thing in main, no other thread runs yet.
+    unsafe { args.device.make_default() };
+    mrflow_app::init_logging();
     let cfg = match (&args.config, args.resume) {
         (_, true) => RunConfig::load(&args.out.join(CONFIG_YAML))?,
         (Some(c), false) => RunConfig::load(c)?,
