@@ -6,7 +6,7 @@
 //! (`lagrangebench/evaluate/metrics.py`), which produced the published numbers quoted in
 //! `shared/REFERENCE.md` section 4. A rollout is `[T, N, dim]`, row-major, and its frame 0 is
 //! the first *predicted* frame (the input window is not part of it), as in LagrangeBench.
-//! All displacements are minimum-image displacements in the box ([`MinImageBox`]), which is
+//! All displacements are minimum-image displacements in the box ([`PeriodicBox`]), which is
 //! what LagrangeBench's `dist_fn` (jax-md `space.periodic`) computes. Masked-out particles
 //! (padding, empty slots) take no part in any metric; `N_v` below is the number of valid ones.
 //!
@@ -61,6 +61,7 @@
 //! as LagrangeBench does (`rollout[0:-1:s]`, velocities from `rollout[1::s] − rollout[0:-1:s]`).
 
 use anyhow::{Result, bail, ensure};
+use mrflow_graphs::PeriodicBox;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -89,87 +90,16 @@ pub const LAGRANGEBENCH_TRAIN_METRICS_STRIDE: usize = 10;
 // Box and minimum image
 // ---------------------------------------------------------------------------------------
 
-/// The simulation box, for minimum-image displacements: axis `a` spans `[lo[a], hi[a])` and
-/// is periodic when `periodic[a]`. Bounds of non-periodic axes are not used.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct MinImageBox {
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    periodic: Vec<bool>,
-}
-
-impl MinImageBox {
-    /// A box from its lower and upper corners and periodic flags, one entry per axis. Errors on
-    /// lengths that differ, no axis, or a periodic axis without a finite `hi > lo`.
-    pub fn new(lo: &[f64], hi: &[f64], periodic: &[bool]) -> Result<Self> {
-        ensure!(
-            lo.len() == hi.len() && lo.len() == periodic.len(),
-            "box: lo has {} axes, hi {}, periodic {}",
-            lo.len(),
-            hi.len(),
-            periodic.len()
-        );
-        ensure!(!lo.is_empty(), "box: no axis");
-        for (a, ((&l, &h), &p)) in lo.iter().zip(hi).zip(periodic).enumerate() {
-            if p {
-                ensure!(
-                    l.is_finite() && h.is_finite() && h > l,
-                    "box: periodic axis {a} needs finite lo < hi, got lo {l}, hi {h}"
-                );
-            }
-        }
-        Ok(Self {
-            lo: lo.to_vec(),
-            hi: hi.to_vec(),
-            periodic: periodic.to_vec(),
-        })
+/// Squared minimum-image distance between particle `i` of `a` and of `b` (`[N, dim]`
+/// frames), in f64: the box's own [`PeriodicBox::distance_squared`].
+fn sq_dist(bx: &PeriodicBox, a: &[f32], b: &[f32], i: usize) -> f64 {
+    let dim = bx.dim();
+    let (mut p, mut q) = ([0.0f64; 3], [0.0f64; 3]);
+    for ax in 0..dim {
+        p[ax] = f64::from(a[i * dim + ax]);
+        q[ax] = f64::from(b[i * dim + ax]);
     }
-
-    /// A box without periodic axes (plain Euclidean displacements) in `dim` dimensions.
-    pub fn non_periodic(dim: usize) -> Result<Self> {
-        Self::new(&vec![0.0; dim], &vec![0.0; dim], &vec![false; dim])
-    }
-
-    /// Number of axes.
-    pub fn dim(&self) -> usize {
-        self.lo.len()
-    }
-
-    /// Lower corner.
-    pub fn lo(&self) -> &[f64] {
-        &self.lo
-    }
-
-    /// Upper corner.
-    pub fn hi(&self) -> &[f64] {
-        &self.hi
-    }
-
-    /// Periodic flags, one per axis.
-    pub fn periodic(&self) -> &[bool] {
-        &self.periodic
-    }
-
-    /// Minimum image of a displacement `d` along `axis`: `d − L round(d / L)` when periodic.
-    fn wrap(&self, axis: usize, d: f64) -> f64 {
-        if self.periodic[axis] {
-            let l = self.hi[axis] - self.lo[axis];
-            d - l * (d / l).round()
-        } else {
-            d
-        }
-    }
-
-    /// Squared minimum-image distance between particle `i` of `a` and of `b`.
-    fn sq_dist(&self, a: &[f32], b: &[f32], i: usize) -> f64 {
-        let dim = self.dim();
-        (0..dim)
-            .map(|ax| {
-                let d = self.wrap(ax, f64::from(a[i * dim + ax]) - f64::from(b[i * dim + ax]));
-                d * d
-            })
-            .sum()
-    }
+    bx.distance_squared(&p[..dim], &q[..dim])
 }
 
 // ---------------------------------------------------------------------------------------
@@ -253,7 +183,7 @@ pub fn masked_positions(frame: &[f32], dim: usize, mask: Option<&[bool]>) -> Res
 pub fn position_mse(
     pred: &[f32],
     target: &[f32],
-    bx: &MinImageBox,
+    bx: &PeriodicBox,
     mask: Option<&[bool]>,
 ) -> Result<f64> {
     let dim = bx.dim();
@@ -261,7 +191,7 @@ pub fn position_mse(
     let valid = valid_count("position_mse", mask, n)?;
     let sum: f64 = (0..n)
         .filter(|&i| is_valid(mask, i))
-        .map(|i| bx.sq_dist(pred, target, i))
+        .map(|i| sq_dist(bx, pred, target, i))
         .sum();
     Ok(sum / (valid * dim) as f64)
 }
@@ -274,7 +204,7 @@ pub fn kinetic_energy(
     prev: &[f32],
     next: &[f32],
     frame_dt: f64,
-    bx: &MinImageBox,
+    bx: &PeriodicBox,
     mask: Option<&[bool]>,
     masses: Option<&[f64]>,
 ) -> Result<f64> {
@@ -294,7 +224,7 @@ pub fn kinetic_energy(
     }
     let sum: f64 = (0..n)
         .filter(|&i| is_valid(mask, i))
-        .map(|i| masses.map_or(1.0, |m| m[i]) * bx.sq_dist(next, prev, i))
+        .map(|i| masses.map_or(1.0, |m| m[i]) * sq_dist(bx, next, prev, i))
         .sum();
     Ok(0.5 * sum / (frame_dt * frame_dt))
 }
@@ -428,7 +358,7 @@ pub struct SinkhornTransport {
 pub fn sinkhorn_transport(
     x: &[f32],
     y: &[f32],
-    bx: &MinImageBox,
+    bx: &PeriodicBox,
     options: &SinkhornOptions,
 ) -> Result<SinkhornTransport> {
     options.check()?;
@@ -472,7 +402,7 @@ pub fn sinkhorn_transport(
 pub fn sinkhorn_divergence(
     x: &[f32],
     y: &[f32],
-    bx: &MinImageBox,
+    bx: &PeriodicBox,
     options: &SinkhornOptions,
 ) -> Result<SinkhornDivergence> {
     options.check()?;
@@ -521,7 +451,7 @@ struct Cloud {
 }
 
 impl Cloud {
-    fn new(what: &str, points: &[f32], bx: &MinImageBox) -> Result<Self> {
+    fn new(what: &str, points: &[f32], bx: &PeriodicBox) -> Result<Self> {
         let dim = bx.dim();
         let len = particle_count(what, points.len(), dim)?;
         ensure!(len > 0, "{what}: no particle");
@@ -535,8 +465,8 @@ impl Cloud {
         let axes = (0..dim)
             .map(|a| {
                 let col = points.iter().skip(a).step_by(dim);
-                if bx.periodic[a] {
-                    let (lo, l) = (bx.lo[a], bx.hi[a] - bx.lo[a]);
+                if bx.periodic()[a] {
+                    let (lo, l) = (bx.lo()[a], bx.lengths()[a]);
                     col.map(|&p| (lo + (f64::from(p) - lo).rem_euclid(l)) as f32)
                         .collect()
                 } else {
@@ -579,11 +509,11 @@ impl Solved {
 }
 
 impl Geometry {
-    fn new(bx: &MinImageBox) -> Self {
+    fn new(bx: &PeriodicBox) -> Self {
         let period = (0..bx.dim())
             .map(|a| {
-                bx.periodic[a].then(|| {
-                    let l = bx.hi[a] - bx.lo[a];
+                bx.periodic()[a].then(|| {
+                    let l = bx.lengths()[a];
                     (l as f32, (0.5 * l) as f32)
                 })
             })
@@ -885,7 +815,7 @@ pub fn rollout_metrics(
     pred: &[f32],
     target: &[f32],
     n_particles: usize,
-    bx: &MinImageBox,
+    bx: &PeriodicBox,
     mask: Option<&[bool]>,
     masses: Option<&[f64]>,
     config: &RolloutMetricsConfig,
@@ -1002,13 +932,32 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// Squared minimum-image distance between point `i` of `x` and point `j` of `y`.
+    fn pair_sq_dist(bx: &PeriodicBox, x: &[f32], i: usize, y: &[f32], j: usize) -> f64 {
+        let dim = bx.dim();
+        let p: Vec<f64> = x[i * dim..(i + 1) * dim]
+            .iter()
+            .map(|&v| f64::from(v))
+            .collect();
+        let q: Vec<f64> = y[j * dim..(j + 1) * dim]
+            .iter()
+            .map(|&v| f64::from(v))
+            .collect();
+        bx.distance_squared(&p, &q)
+    }
+
+    /// A box without periodic axes (plain Euclidean displacements).
+    fn open_box(dim: usize) -> PeriodicBox {
+        PeriodicBox::new(vec![0.0; dim], vec![1.0; dim], vec![false; dim]).expect("box")
+    }
+
     fn random_points(n: usize, dim: usize, seed: u64) -> Vec<f32> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..n * dim).map(|_| rng.random::<f32>()).collect()
     }
 
-    fn unit_periodic(dim: usize) -> MinImageBox {
-        MinImageBox::new(&vec![0.0; dim], &vec![1.0; dim], &vec![true; dim]).expect("valid box")
+    fn unit_periodic(dim: usize) -> PeriodicBox {
+        PeriodicBox::new(vec![0.0; dim], vec![1.0; dim], vec![true; dim]).expect("valid box")
     }
 
     /// A tolerance well above the solver's floor (about 1e-8, set by the `f32` exponentials).
@@ -1023,17 +972,10 @@ mod tests {
     }
 
     /// Exact optimal assignment cost `min_σ 1/N Σ_i C_iσ(i)` over all permutations.
-    fn brute_force_assignment(x: &[f32], y: &[f32], bx: &MinImageBox) -> f64 {
+    fn brute_force_assignment(x: &[f32], y: &[f32], bx: &PeriodicBox) -> f64 {
         let dim = bx.dim();
         let n = x.len() / dim;
-        let cost = |i: usize, j: usize| -> f64 {
-            (0..dim)
-                .map(|a| {
-                    let d = bx.wrap(a, f64::from(x[i * dim + a]) - f64::from(y[j * dim + a]));
-                    d * d
-                })
-                .sum()
-        };
+        let cost = |i: usize, j: usize| pair_sq_dist(bx, x, i, y, j);
         fn permute(
             k: usize,
             perm: &mut Vec<usize>,
@@ -1089,7 +1031,7 @@ mod tests {
     #[test]
     fn uniform_shift_mse_is_mean_squared_component() {
         // Dyadic positions and shift: every f32 value and difference is exact.
-        let bx = MinImageBox::non_periodic(2).expect("box");
+        let bx = open_box(2);
         let x: Vec<f32> = (0..32).map(|k| k as f32 / 64.0).collect();
         let d = [1.0f32 / 32.0, -3.0 / 64.0];
         let y: Vec<f32> = x.iter().enumerate().map(|(k, &p)| p + d[k % 2]).collect();
@@ -1105,11 +1047,16 @@ mod tests {
         let periodic = unit_periodic(2);
         let mse = position_mse(&a, &b, &periodic, None).expect("mse");
         assert!((mse - 0.02f64.powi(2) / 2.0).abs() < 1e-9, "{mse}");
-        let open = MinImageBox::non_periodic(2).expect("box");
+        let open = open_box(2);
         let mse = position_mse(&a, &b, &open, None).expect("mse");
         assert!((mse - 0.98f64.powi(2) / 2.0).abs() < 1e-7, "{mse}");
         // Only the periodic axis wraps.
-        let mixed = MinImageBox::new(&[0.0, 0.0], &[1.0, 1.0], &[false, true]).expect("box");
+        let mixed = PeriodicBox::new(
+            [0.0, 0.0].to_vec(),
+            [1.0, 1.0].to_vec(),
+            [false, true].to_vec(),
+        )
+        .expect("box");
         let mse = position_mse(&[0.5, 0.01], &[0.5, 0.99], &mixed, None).expect("mse");
         assert!((mse - 0.02f64.powi(2) / 2.0).abs() < 1e-9, "{mse}");
     }
@@ -1141,7 +1088,7 @@ mod tests {
     fn translation_cost_tends_to_shift_squared() {
         // Jittered 5 x 5 grid of spacing 0.1, translated by d with |d| well below the spacing:
         // the optimal plan is the identity, of cost |d|².
-        let bx = MinImageBox::non_periodic(2).expect("box");
+        let bx = open_box(2);
         let jitter = random_points(25, 2, 4);
         let x: Vec<f32> = (0..25)
             .flat_map(|p| [(p % 5) as f32, (p / 5) as f32])
@@ -1180,21 +1127,14 @@ mod tests {
             let bx = if periodic {
                 unit_periodic(2)
             } else {
-                MinImageBox::non_periodic(2).expect("box")
+                open_box(2)
             };
             let x = random_points(n, 2, seed);
             let y = random_points(n, 2, seed + 100);
             let exact = brute_force_assignment(&x, &y, &bx);
             let c_max = (0..n)
                 .flat_map(|i| (0..n).map(move |j| (i, j)))
-                .map(|(i, j)| {
-                    (0..2)
-                        .map(|a| {
-                            bx.wrap(a, f64::from(x[2 * i + a]) - f64::from(y[2 * j + a]))
-                                .powi(2)
-                        })
-                        .sum::<f64>()
-                })
+                .map(|(i, j)| pair_sq_dist(&bx, &x, i, &y, j))
                 .fold(0.0, f64::max);
             let mut gaps = Vec::new();
             for rel in [1e-1, 1e-2, 1e-3] {
@@ -1389,8 +1329,8 @@ mod tests {
         let err = position_mse(&[0.0; 4], &[0.0; 4], &bx, Some(&[true])).expect_err("mask");
         assert!(err.to_string().contains("1 entries for 2"), "{err}");
         assert!(position_mse(&[0.0; 4], &[0.0; 4], &bx, Some(&[false, false])).is_err());
-        assert!(MinImageBox::new(&[0.0], &[1.0, 1.0], &[true]).is_err());
-        assert!(MinImageBox::new(&[1.0], &[1.0], &[true]).is_err());
+        assert!(PeriodicBox::new([0.0].to_vec(), [1.0, 1.0].to_vec(), [true].to_vec()).is_err());
+        assert!(PeriodicBox::new([1.0].to_vec(), [1.0].to_vec(), [true].to_vec()).is_err());
         assert!(kinetic_energy(&[0.0; 4], &[0.0; 4], 0.0, &bx, None, None).is_err());
         let config = RolloutMetricsConfig::lagrangebench(0.1);
         let err = rollout_metrics(&[0.0; 12], &[0.0; 12], 4, &bx, None, None, &config)
@@ -1412,7 +1352,12 @@ mod tests {
     #[test]
     #[ignore = "timing, run by hand"]
     fn sinkhorn_timing_rpf2d() {
-        let bx = MinImageBox::new(&[0.0, 0.0], &[1.0, 2.0], &[true, true]).expect("box");
+        let bx = PeriodicBox::new(
+            [0.0, 0.0].to_vec(),
+            [1.0, 2.0].to_vec(),
+            [true, true].to_vec(),
+        )
+        .expect("box");
         let mut rng = ChaCha8Rng::seed_from_u64(14);
         let dx = 0.025f32;
         let mut target = Vec::new();

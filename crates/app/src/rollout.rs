@@ -16,7 +16,7 @@ use serde::Serialize;
 use crate::data::{LearnDataset, Sequence, Split, SplitName};
 use crate::dataset::write_atomic;
 use crate::metrics::{
-    MinImageBox, RolloutMetrics, RolloutMetricsConfig, lagrangebench_ekin_mass, rollout_metrics,
+    RolloutMetrics, RolloutMetricsConfig, lagrangebench_ekin_mass, rollout_metrics,
 };
 use crate::model::{Engine, LearnedSimulator};
 use crate::plot::{LinePlot, Mark, ParticlePlot, Series, line_plot, panels};
@@ -155,9 +155,7 @@ pub(crate) fn measure(
     sinkhorn: bool,
 ) -> Result<RolloutMetrics> {
     let meta = &ds.meta;
-    let lo: Vec<f64> = meta.bounds.iter().map(|b| b[0]).collect();
-    let hi: Vec<f64> = meta.bounds.iter().map(|b| b[1]).collect();
-    let bx = MinImageBox::new(&lo, &hi, &meta.periodic)?;
+    let bx = crate::data::window::periodic_box(meta)?;
     let steps = pred.len() / (n * meta.dim).max(1);
     let mut config = RolloutMetricsConfig::lagrangebench(meta.dt);
     config.stride = steps.div_ceil(SINKHORN_SAMPLES).max(1);
