@@ -278,6 +278,19 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Median wall milliseconds of `f` over `repeats` runs after one warm-up.
+fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    let mut ms = Vec::with_capacity(repeats);
+    for r in 0..repeats + 1 {
+        let t = Instant::now();
+        f()?;
+        if r > 0 {
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    Ok(median(ms))
+}
+
 fn read_back(t: burn::tensor::Tensor<2>) {
     // reading a value forces lazy (fused) backends to run the work
     let _ = t.slice(burn::tensor::s![0..1, 0..1]).into_data();
@@ -297,6 +310,7 @@ pub fn bench_gns(
     if !(radius.is_finite() && radius > 0.0) {
         anyhow::bail!("the connectivity radius must be positive and finite, got {radius}");
     }
+    let repeats = repeats.max(1);
     use burn::module::Module;
     use burn::optim::{AdamConfig, GradientsParams};
     use mrflow_layers::featurize::{Features, Normaliser};
@@ -370,28 +384,18 @@ pub fn bench_gns(
     }
     let host = host.context("no graph built")?;
     // rollout steps
-    let mut rollout_ms = Vec::new();
-    for r in 0..repeats + 1 {
-        let t = Instant::now();
-        sim.rollout(&frames, &types, 1, device, |_| ())?;
-        if r > 0 {
-            rollout_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-    }
+    let rollout_ms = median_ms(repeats, || {
+        sim.rollout(&frames, &types, 1, device, |_| ()).map(drop)
+    })?;
     // pieces of the forward pass
     let model = sim.model.valid();
     let g = host.to_device(device);
     let (mut fused_rollout_ms, mut fused_latents_ms) = (None, None);
     if mrflow_layers::fused::supports(device) {
         sim.engine = crate::model::Engine::Fused;
-        let mut rollout = Vec::new();
-        for r in 0..repeats + 1 {
-            let t = Instant::now();
-            sim.rollout(&frames, &types, 1, device, |_| ())?;
-            if r > 0 {
-                rollout.push(t.elapsed().as_secs_f64() * 1e3);
-            }
-        }
+        fused_rollout_ms = Some(median_ms(repeats, || {
+            sim.rollout(&frames, &types, 1, device, |_| ()).map(drop)
+        })?);
         let fused = mrflow_layers::FusedGns::new(&model);
         let host_values = |t: burn::tensor::Tensor<2>| -> Result<Vec<f32>> {
             t.into_data()
@@ -402,16 +406,10 @@ pub fn bench_gns(
         let nodes = host_values(features.nodes(&g, &normaliser))?;
         let edges = host_values(features.edges(&g))?;
         let (senders, receivers) = (&host.senders[..host.n_edge], &host.receivers[..host.n_edge]);
-        let mut latents = Vec::new();
-        for r in 0..repeats + 1 {
-            let t = Instant::now();
+        fused_latents_ms = Some(median_ms(repeats, || {
             std::hint::black_box(fused.latents(&nodes, &edges, senders, receivers));
-            if r > 0 {
-                latents.push(t.elapsed().as_secs_f64() * 1e3);
-            }
-        }
-        fused_rollout_ms = Some(median(rollout));
-        fused_latents_ms = Some(median(latents));
+            Ok(())
+        })?);
     }
     let mut pieces = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     for r in 0..repeats + 1 {
@@ -469,7 +467,7 @@ pub fn bench_gns(
         nodes: host.n_node,
         edges: host.n_edge,
         params,
-        rollout_ms: median(rollout_ms),
+        rollout_ms,
         fused_rollout_ms,
         fused_latents_ms,
         pieces_ms: pieces.map(median),
