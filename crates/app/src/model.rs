@@ -360,3 +360,26 @@ pub fn parameter_values<M: Module>(module: &M) -> Vec<f32> {
     module.visit(&mut c);
     c.0
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn engines_pick_the_fused_path_on_flex_only() {
+        let flex = Device::flex();
+        assert!(Engine::Auto.fused_on(&flex).unwrap());
+        assert!(Engine::Auto.fused_on(&flex.clone().autodiff()).unwrap());
+        assert!(Engine::Fused.fused_on(&flex).unwrap());
+        assert!(!Engine::Burn.fused_on(&flex).unwrap());
+    }
+
+    #[cfg(feature = "wgpu")]
+    #[test]
+    fn the_fused_engine_on_wgpu_is_an_error_naming_flex() {
+        let gpu = Device::wgpu(burn::tensor::DeviceKind::DefaultDevice);
+        assert!(!Engine::Auto.fused_on(&gpu).unwrap());
+        let err = Engine::Fused.fused_on(&gpu).expect_err("fused needs flex");
+        assert!(err.to_string().contains("flex"), "{err}");
+    }
+}

@@ -172,8 +172,9 @@ pub(crate) fn measure(
 /// `error.png` and `snapshots_<k>.png` into `opts.out`.
 ///
 /// # Errors
-/// When the run directory or the dataset cannot be read, the split has no trajectory long
-/// enough, or a rollout produces a non-finite position (with the step).
+/// When the engine does not run on the device, the run directory or the dataset cannot be
+/// read, the split has no trajectory long enough, or a rollout produces a non-finite
+/// position (with the step).
 pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
     let cfg = RunConfig::load(&opts.run.join(CONFIG_YAML))?;
     let weights = match &opts.weights {
@@ -183,6 +184,8 @@ pub fn rollout_run(opts: &RolloutOptions) -> Result<RolloutReport> {
             None => bail!("{} holds no checkpoint yet", opts.run.display()),
         },
     };
+    // an engine the device does not have fails before the dataset is read
+    opts.engine.fused_on(opts.device)?;
     let mut sim = LearnedSimulator::load(opts.run, &weights, opts.device)?;
     sim.engine = opts.engine;
     let ds = load_dataset(&cfg.data.source, cfg.data.input_frames)?;
