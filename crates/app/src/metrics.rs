@@ -6,7 +6,7 @@
 //! (`lagrangebench/evaluate/metrics.py`), which produced the published numbers quoted in
 //! `shared/REFERENCE.md` section 4. A rollout is `[T, N, dim]`, row-major, and its frame 0 is
 //! the first *predicted* frame (the input window is not part of it), as in LagrangeBench.
-//! All displacements are minimum-image displacements in the box ([`PeriodicBox`]), which is
+//! All displacements are minimum-image displacements in the box ([`PeriodicBox`](mrflow_graphs::PeriodicBox)), which is
 //! what LagrangeBench's `dist_fn` (jax-md `space.periodic`) computes. Masked-out particles
 //! (padding, empty slots) take no part in any metric; `N_v` below is the number of valid ones.
 //!
@@ -19,7 +19,7 @@
 //!   velocity `v_i = d(x_i^{k+1}, x_i^k) / Δt`, `Δt` the time between two frames
 //!   (`dt · write_every` of LagrangeBench's metadata) and `m_i = 1` unless masses are given.
 //!   LagrangeBench's `e_kin` is `dx^dim Σ_i |v_i|²` (unit density, and no ½), which is this
-//!   definition with `m_i = 2 dx^dim` ([`lagrangebench_ekin_mass`]). **Ekin MSE** is the mean
+//!   definition with `m_i = 2 dx^dim` ([`lagrangebench_ekin_mass`](crate::metrics::lagrangebench_ekin_mass)). **Ekin MSE** is the mean
 //!   over the evaluated frames of `(E_pred − E_true)²`.
 //! * **Sinkhorn divergence** (entropic optimal transport, Cuturi 2013, *Sinkhorn Distances*,
 //!   NeurIPS; debiased as in Feydy et al. 2019, *Interpolating between Optimal Transport and
@@ -35,7 +35,7 @@
 //!   non-negative and definite (Feydy et al. 2019, Theorem 1), and it removes the entropic bias
 //!   `OT_ε(x, x) > 0`, which at the default `ε` is orders of magnitude larger than the errors
 //!   being measured (LagrangeBench's GNS on RPF-2D: `2.5e-7`). The transport cost `⟨P, C⟩`
-//!   of the `x`–`y` plan is reported alongside ([`SinkhornDivergence::transport_cost`]); it
+//!   of the `x`–`y` plan is reported alongside ([`SinkhornDivergence::transport_cost`](crate::metrics::SinkhornDivergence::transport_cost)); it
 //!   tends to the exact optimal-assignment cost as `ε → 0`.
 //!
 //! The Sinkhorn solver works in the log domain (scaled potentials `u = f/ε`, `v = g/ε`):
@@ -54,9 +54,9 @@
 //! marginal error. At LagrangeBench's setting (RPF-2D, 3,200 particles, `ε = 0.05 mean(C)`,
 //! tolerance `1e-4`) each solve converges in 3 iterations; small `ε` (comparable to the gaps
 //! between assignment costs) puts plain Sinkhorn in its slow, auction-like regime
-//! (`O(ΔC/ε)` iterations), and [`SinkhornDivergence::converged`] says whether it got there.
+//! (`O(ΔC/ε)` iterations), and [`SinkhornDivergence::converged`](crate::metrics::SinkhornDivergence::converged) says whether it got there.
 //!
-//! [`rollout_metrics`] evaluates all of it on a predicted and a true trajectory. Kinetic
+//! [`rollout_metrics`](crate::metrics::rollout_metrics) evaluates all of it on a predicted and a true trajectory. Kinetic
 //! energy and Sinkhorn are evaluated at frames `k = 0, s, 2s, … < T − 1` (`s` the stride),
 //! as LagrangeBench does (`rollout[0:-1:s]`, velocities from `rollout[1::s] − rollout[0:-1:s]`).
 

@@ -8,7 +8,7 @@
 //! that a tile's intermediate results stay in the core's cache:
 //!
 //! 1. the edges are sorted by receiver (a counting sort), and the nodes are cut into chunks
-//!    whose incoming edges are contiguous and number about [`EDGE_TILE`];
+//!    whose incoming edges are contiguous and number about [`EDGE_TILE`](crate::fused::EDGE_TILE);
 //! 2. per step, the node projections of the split first edge layer, `P = h [W_s | W_r]`,
 //!    are computed once for all nodes (as in [`crate::processor`]);
 //! 3. each chunk then, on its own thread, gathers `b + P_s[senders] + P_r[receivers]`, adds

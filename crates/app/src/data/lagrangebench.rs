@@ -65,7 +65,7 @@ pub const METADATA: &str = "metadata.json";
 /// Name of the external force module LagrangeBench imports, if present.
 pub const FORCE_PY: &str = "force.py";
 
-/// Key under which [`write`] stores a force LagrangeBench has no `case` for.
+/// Key under which [`write()`] stores a force LagrangeBench has no `case` for.
 pub const MRFLOW_FORCE_KEY: &str = "mrflow_external_force";
 
 /// The three splits in file order.

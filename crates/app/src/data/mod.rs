@@ -1,8 +1,8 @@
 //! Datasets for learning: trajectories of particle positions in memory, read from mrflow's
 //! own format or from the public LagrangeBench layout, cut into training windows.
 //!
-//! A [`LearnDataset`] holds three [`Split`]s of [`Sequence`]s, each `positions [T, N, dim]`
-//! (f32, as LagrangeBench stores them) and `particle_type [N]`, plus the [`DatasetMeta`]
+//! A [`LearnDataset`](crate::data::LearnDataset) holds three [`Split`](crate::data::Split)s of [`Sequence`](crate::data::Sequence)s, each `positions [T, N, dim]`
+//! (f32, as LagrangeBench stores them) and `particle_type [N]`, plus the [`DatasetMeta`](crate::data::DatasetMeta)
 //! every stage needs (box, periodicity, time between frames, connectivity radius, the
 //! external force and, where the source carries them, its normalisation statistics).
 
