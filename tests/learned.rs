@@ -5,14 +5,24 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::OnceLock;
 use std::sync::atomic::AtomicBool;
+use std::sync::{Mutex, MutexGuard, OnceLock};
 
 use mrflow_app::data::SplitName;
 use mrflow_app::model::{Engine, LearnedSimulator, parameter_values};
 use mrflow_app::rollout::{RolloutOptions, rollout_run};
 use mrflow_app::simulate::{RunOptions, run_scene};
 use mrflow_app::train::{MetricLine, RunConfig, TrainOptions, read_metrics, train, weights_path};
+
+/// Serialises the tests that initialise and train models. Burn draws initial weights lazily
+/// from the device's one generator (`device.seed` in `train`), which all tests of this
+/// binary share: a model initialised while another test draws gets other weights, and the
+/// seeded results (losses, bitwise-equal runs) then depend on scheduling. Seen in CI: the
+/// end-to-end loss started at 1.03, 1.41 or 1.63 depending on what ran beside it.
+fn training_lock() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
 
 /// A 10 x 20 RPF at dx = 0.1 from rest with viscosity 0.02 (spin-up time 1/(nu pi^2) = 5),
 /// frames every 0.05 time units up to t = 3 (61 frames): the flow accelerates under the
@@ -71,6 +81,7 @@ fn run(
 
 #[test]
 fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
+    let _serial = training_lock();
     let cfg = config(600, "");
     let dir = common::temp_dir("learned-train");
     let s = run(&cfg, &dir, false, None);
@@ -179,6 +190,7 @@ fn same_bits(a: &[f32], b: &[f32]) -> bool {
 
 #[test]
 fn two_runs_with_one_seed_give_bitwise_the_same_weights_and_resume_continues_them() {
+    let _serial = training_lock();
     let cfg = config(20, "");
     let (a, b, c) = (
         common::temp_dir("learned-seed-a"),
@@ -271,6 +283,7 @@ fn bad_run_configs_name_the_key() {
 #[cfg(feature = "wgpu")]
 #[test]
 fn training_and_rollout_on_wgpu_match_the_cpu() {
+    let _serial = training_lock();
     let gpu = burn::tensor::Device::wgpu(burn::tensor::DeviceKind::DefaultDevice);
     eprintln!("wgpu adapter {:?}", gpu.identity());
     let mut cfg = config(3, "");
