@@ -343,6 +343,22 @@ impl FusedLayer {
             sender_receiver,
         }
     }
+
+    /// `projections = h [W_s | W_r]`, `[n_node, 2 width]`: every node's sender and receiver
+    /// projections, computed once per step before the chunks gather them.
+    fn project(&self, h: &[f32], latent: usize, projections: &mut Vec<f32>) {
+        let width = self.edge.width();
+        let n_node = h.len() / latent;
+        projections.clear();
+        projections.resize(n_node * 2 * width, 0.0);
+        projections
+            .par_chunks_mut(NODE_TILE * 2 * width)
+            .zip(h.par_chunks(NODE_TILE * latent))
+            .for_each(|(p, h)| {
+                let rows = h.len() / latent;
+                matmul_add(p, h, &self.sender_receiver, rows, latent, 2 * width);
+            });
+    }
 }
 
 /// Per-thread scratch rows, grown on demand and reused across chunks.
@@ -356,10 +372,10 @@ struct Scratch {
 
 impl Scratch {
     #[inline(always)]
-    fn reserve(&mut self, rows: usize, width: usize) {
+    fn reserve(&mut self, len: usize) {
         for buf in [&mut self.a, &mut self.b, &mut self.c, &mut self.agg] {
-            if buf.len() < rows * width {
-                buf.resize(rows * width, 0.0);
+            if buf.len() < len {
+                buf.resize(len, 0.0);
             }
         }
     }
@@ -429,6 +445,23 @@ impl Layout {
             .map(|&(s, e)| (self.offsets[e] - self.offsets[s]).max(e - s))
             .max()
             .unwrap_or(0)
+    }
+
+    /// Each chunk with its rows of the node latents `h` and the sorted edge latents `e`
+    /// (both `latent` columns wide).
+    fn split<'a>(&self, h: &'a mut [f32], e: &'a mut [f32], latent: usize) -> Vec<Chunk<'a>> {
+        let nodes = split_rows(h, self.chunks.iter().copied(), latent);
+        let edge_ranges = self
+            .chunks
+            .iter()
+            .map(|&(s, t)| (self.offsets[s], self.offsets[t]));
+        let edges = split_rows(e, edge_ranges, latent);
+        nodes
+            .into_iter()
+            .zip(edges)
+            .zip(&self.chunks)
+            .map(|((h, e), &(n0, n1))| Chunk { n0, n1, h, e })
+            .collect()
     }
 }
 
@@ -615,15 +648,8 @@ impl FusedGns {
         );
         let latent = self.latent;
         let layout = Layout::new(n_node, senders, receivers);
-        let rows = layout.max_rows();
-        let width = self.max_width();
-        let node_ranges = || layout.chunks.iter().copied();
-        let edge_ranges = || {
-            layout
-                .chunks
-                .iter()
-                .map(|&(s, e)| (layout.offsets[s], layout.offsets[e]))
-        };
+        // every buffer of a chunk holds its widest rows
+        let scratch = layout.max_rows() * self.max_width();
 
         // encoder, in the sorted edge order
         let mut h = vec![0.0f32; n_node * latent];
@@ -634,31 +660,38 @@ impl FusedGns {
             f_node,
             f_edge,
         };
-        split_rows(&mut h, node_ranges(), latent)
+        layout
+            .split(&mut h, &mut e, latent)
             .into_par_iter()
-            .zip(split_rows(&mut e, edge_ranges(), latent))
-            .zip(layout.chunks.par_iter())
-            .for_each_init(Scratch::default, |s, ((h, e), &(n0, n1))| {
-                s.reserve(rows, width);
-                let chunk = Chunk { n0, n1, h, e };
+            .for_each_init(Scratch::default, |s, chunk| {
+                s.reserve(scratch);
                 encode_chunk(self.simd, self, &layout, &inputs, s, chunk);
             });
 
+        // message passing; a chunk only writes its own rows and reads the projections of
+        // others, computed before it starts
         let steps = self.layers.len() * self.repeat;
         let schedule = self
             .layers
             .iter()
             .flat_map(|l| std::iter::repeat_n(l, self.repeat));
         let mut projections = Vec::new();
-        for (step, layer) in schedule.enumerate() {
-            self.step(
+        for (i, layer) in schedule.enumerate() {
+            layer.project(&h, latent, &mut projections);
+            let step = Step {
                 layer,
-                &layout,
-                &mut h,
-                &mut e,
-                &mut projections,
-                step + 1 == steps,
-            );
+                layout: &layout,
+                projections: &projections,
+                latent,
+                last: i + 1 == steps,
+            };
+            layout
+                .split(&mut h, &mut e, latent)
+                .into_par_iter()
+                .for_each_init(Scratch::default, |s, chunk| {
+                    s.reserve(scratch);
+                    step_chunk(self.simd, &step, s, chunk);
+                });
         }
         h
     }
@@ -688,54 +721,6 @@ impl FusedGns {
         mlp.add_block(0, &mut s.a, &s.c, e1 - e0);
         mlp.finish(e1 - e0, &mut s.a, &mut s.b);
         e.copy_from_slice(&s.a[..e.len()]);
-    }
-
-    /// One message-passing step on every chunk; `last` skips the edge residual.
-    fn step(
-        &self,
-        layer: &FusedLayer,
-        layout: &Layout,
-        h: &mut [f32],
-        e: &mut [f32],
-        projections: &mut Vec<f32>,
-        last: bool,
-    ) {
-        let latent = self.latent;
-        let width = layer.edge.width();
-        let n_node = h.len() / latent;
-        // P = h [W_s | W_r], [n_node, 2 width]
-        projections.clear();
-        projections.resize(n_node * 2 * width, 0.0);
-        projections
-            .par_chunks_mut(NODE_TILE * 2 * width)
-            .zip(h.par_chunks(NODE_TILE * latent))
-            .for_each(|(p, h)| {
-                let rows = h.len() / latent;
-                matmul_add(p, h, &layer.sender_receiver, rows, latent, 2 * width);
-            });
-        let step = Step {
-            layer,
-            layout,
-            projections,
-            latent,
-            last,
-        };
-        let rows = layout.max_rows();
-        let buf = self.max_width();
-        let node_ranges = layout.chunks.iter().copied();
-        let edge_ranges = layout
-            .chunks
-            .iter()
-            .map(|&(s, e)| (layout.offsets[s], layout.offsets[e]));
-        split_rows(h, node_ranges, latent)
-            .into_par_iter()
-            .zip(split_rows(e, edge_ranges, latent))
-            .zip(layout.chunks.par_iter())
-            .for_each_init(Scratch::default, |s, ((h, e), &(n0, n1))| {
-                s.reserve(rows, buf);
-                let chunk = Chunk { n0, n1, h, e };
-                step_chunk(self.simd, &step, s, chunk);
-            });
     }
 
     /// The model's output for already featurised inputs, with the encoder and processor
