@@ -61,7 +61,7 @@ fn every_training_config_loads() {
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "yaml") {
-            mrflow_app::train::RunConfig::load(&path).unwrap_or_else(|e| panic!("{e:#}"));
+            mrflow_learn::RunConfig::load(&path, &[]).unwrap_or_else(|e| panic!("{e:#}"));
             n += 1;
         }
     }

@@ -4,9 +4,9 @@ mod common;
 
 use std::time::Duration;
 
-use mrflow_app::dataset::{METADATA, Metadata, TRAJECTORY, read_trajectory};
 use mrflow_app::pictures::dataset_pictures;
-use mrflow_app::simulate::{Outcome, RunOptions, run_dual_scene, run_scene};
+use mrflow_app::simulate::{Outcome, RunOptions, run_scene};
+use mrflow_data::trajectory::{METADATA, Metadata, TRAJECTORY, read_trajectory};
 use mrflow_sph::{Particles, Simulation};
 
 #[test]
@@ -32,7 +32,8 @@ fn a_run_writes_metadata_frames_and_pictures() {
     assert!(meta.complete);
     assert!((meta.dt_frame.unwrap() - 25.0 * 5e-4).abs() < 1e-15);
     assert_eq!(meta.connectivity_radius, 0.036);
-    assert_eq!(meta.scene, scene);
+    assert_eq!(meta.scene, serde_json::to_value(&scene).unwrap());
+    assert_eq!(meta.body_force, scene.body_force);
 
     let traj = read_trajectory(&dir.join(TRAJECTORY)).unwrap();
     assert_eq!(traj.shape, (5, 800, 2));
@@ -100,7 +101,7 @@ fn a_dual_resolution_run_writes_node_slots_with_per_frame_mass_and_type() {
         &["dx=0.025", "t_end=0.6", "output.every=100"],
     );
     let dev = common::cpu();
-    let summary = run_dual_scene(&scene, &RunOptions::new(&dir, &dev)).unwrap();
+    let summary = run_scene(&scene, &RunOptions::new(&dir, &dev)).unwrap();
     assert_eq!(summary.outcome, Outcome::Complete);
     let meta: Metadata =
         serde_json::from_slice(&std::fs::read(dir.join(METADATA)).unwrap()).unwrap();
@@ -114,7 +115,7 @@ fn a_dual_resolution_run_writes_node_slots_with_per_frame_mass_and_type() {
     for f in 0..t {
         let p = traj.frame(f);
         let live = kind[f * n..(f + 1) * n].iter().filter(|&&k| k >= 0).count();
-        assert_eq!(p.len(), live);
+        assert_eq!(p.mass.len(), live);
         let m: f64 = p.mass.iter().sum();
         assert!((m - m0).abs() < 1e-12 * m0, "frame {f}: mass {m0} -> {m}");
         // empty slots are zeros, coarse particles weigh four fine ones
@@ -136,32 +137,29 @@ fn a_dual_resolution_run_writes_node_slots_with_per_frame_mass_and_type() {
     let mut opts = RunOptions::new(&split, &dev);
     opts.max_steps = Some(350);
     assert_eq!(
-        run_dual_scene(&scene, &opts).unwrap().outcome,
+        run_scene(&scene, &opts).unwrap().outcome,
         Outcome::Interrupted
     );
     opts.resume = true;
     assert_eq!(
-        run_dual_scene(&scene, &opts).unwrap().outcome,
+        run_scene(&scene, &opts).unwrap().outcome,
         Outcome::Interrupted
     );
     opts.max_steps = None;
-    assert_eq!(
-        run_dual_scene(&scene, &opts).unwrap().outcome,
-        Outcome::Complete
-    );
+    assert_eq!(run_scene(&scene, &opts).unwrap().outcome, Outcome::Complete);
     let again = read_trajectory(&split.join(TRAJECTORY)).unwrap();
     assert_eq!(again.shape, traj.shape);
     assert_eq!(again.times, traj.times);
     assert_eq!(again.positions, traj.positions);
     assert_eq!(again.velocities, traj.velocities);
     assert_eq!(again.per_frame, traj.per_frame);
-    // a single-resolution resume of it is refused, naming the file
-    let e = mrflow_app::dataset::DatasetWriter::resume(&split, &scene)
-        .err()
-        .unwrap()
-        .to_string();
+    // resuming it with the scene made single-resolution is refused, naming the file
+    let mut single = scene.clone();
+    single.multi_resolution = None;
+    opts.max_steps = Some(1);
+    let e = format!("{:#}", run_scene(&single, &opts).unwrap_err());
     assert!(
-        e.contains("metadata.json") && e.contains("dual-resolution"),
+        e.contains("metadata.json") && e.contains("different scene"),
         "{e}"
     );
 }

@@ -5,8 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
-use mrflow_app::data::lagrangebench::{METADATA, read, read_meta, read_split, write};
-use mrflow_app::data::{ExternalForce, LearnDataset, SplitName};
+use mrflow_data::lagrangebench::{METADATA, read, read_meta, read_split, write};
+use mrflow_data::{LearnDataset, SplitName};
+use mrflow_graphs::BodyForce as ExternalForce;
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/fixtures");
 
@@ -269,7 +270,7 @@ fn wrong_dim_fails_naming_the_mismatch() {
     let err = format!("{:#}", read(&dir).unwrap_err());
     assert!(err.contains(METADATA), "{err}");
     assert!(
-        err.contains("\"bounds\" has 2 entries") && err.contains("dim = 3"),
+        err.contains("key `bounds`") && err.contains("has 2 entries") && err.contains("dim = 3"),
         "{err}"
     );
 
@@ -304,14 +305,14 @@ fn missing_metadata_key_fails_naming_the_key() {
     let err = format!("{:#}", read(&dir).unwrap_err());
     assert!(err.contains(METADATA), "{err}");
     assert!(
-        err.contains("key \"default_connectivity_radius\" is missing"),
+        err.contains("missing field `default_connectivity_radius`"),
         "{err}"
     );
 
     std::fs::write(dir.join(METADATA), b"{\"dim\": 3,").unwrap();
     let err = format!("{:#}", read(&dir).unwrap_err());
     assert!(
-        err.contains(METADATA) && err.contains("not valid JSON"),
+        err.contains(METADATA) && err.contains("EOF while parsing"),
         "{err}"
     );
 
@@ -342,8 +343,8 @@ fn a_dataset_mrflow_writes_reads_back_identically() {
         &mrflow_app::simulate::RunOptions::new(&src, &device),
     )
     .unwrap();
-    let mut ours = mrflow_app::data::mrflow::read(&src, [0.5, 0.25], 3).unwrap();
-    ours.meta.stats = Some(mrflow_app::data::window::statistics(&ours.meta, &ours.train).unwrap());
+    let mut ours = mrflow_data::mrflow::read(&src, [0.5, 0.25], 3).unwrap();
+    ours.meta.stats = Some(mrflow_data::window::statistics(&ours.meta, &ours.train).unwrap());
     assert_eq!(ours.train.sequences[0].n_particles, 200);
     assert_eq!(
         ours.meta.external_force,
@@ -361,7 +362,7 @@ fn a_dataset_mrflow_writes_reads_back_identically() {
 #[test]
 fn training_reads_the_lagrangebench_rpf_dataset() {
     let ds = read(&rpf()).unwrap();
-    let ours = mrflow_app::data::window::statistics(&ds.meta, &ds.train).unwrap();
+    let ours = mrflow_data::window::statistics(&ds.meta, &ds.train).unwrap();
     // p = h5py.File('train.h5')['00000']['position'][:].astype(np.float64)
     // v = np.diff(p, axis=0); v -= [1, 2] * np.round(v / [1, 2]); v.reshape(-1, 2).std(0)
     //   -> [0.03014506, 0.00045671]; np.diff(v, axis=0).reshape(-1, 2).std(0)
@@ -376,32 +377,35 @@ fn training_reads_the_lagrangebench_rpf_dataset() {
     ] {
         assert!((got / want - 1.0).abs() < 1e-4, "{got} vs numpy {want}");
     }
-    let cfg = mrflow_app::train::RunConfig::from_yaml(
+    let cfg = mrflow_learn::RunConfig::from_yaml(
         &format!(
             "data:\n  source: {{format: lagrangebench, path: {}}}\nmodel: {{latent: 16, hidden_layers: 1, processor: {{kind: shared, steps: 1}}}}\nschedule: {{steps: 3, checkpoint_every: 3, log_every: 1, validate_every: 3, validation_steps: 2}}\n",
             rpf().display()
         ),
         Path::new("inline.yaml"),
+        &[],
     )
     .unwrap();
     let run = temp_dir("lb-train");
     let device = burn::tensor::Device::flex();
-    let s = mrflow_app::train::train(
+    let s = mrflow_learn::train_gns(
         &cfg,
-        &mrflow_app::train::TrainOptions {
+        &mrflow_learn::TrainOptions {
             run: &run,
             resume: false,
             device: &device,
             interrupt: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
-            progress: false,
             max_steps: None,
         },
+        &mut mrflow_learn::Silent,
     )
     .unwrap();
     assert_eq!(s.step, 3);
     assert!(s.last_loss.is_finite());
-    let lines = mrflow_app::train::read_metrics(&run).unwrap();
-    assert!(lines.iter().any(
-        |l| matches!(l, mrflow_app::train::MetricLine::Valid { mse5, .. } if mse5.is_finite())
-    ));
+    let lines = mrflow_learn::RunDir::new(&run).metrics().unwrap();
+    assert!(
+        lines
+            .iter()
+            .any(|l| matches!(l, mrflow_learn::MetricLine::Valid { mse5, .. } if mse5.is_finite()))
+    );
 }

@@ -8,11 +8,26 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Mutex, MutexGuard, OnceLock};
 
-use mrflow_app::data::SplitName;
-use mrflow_app::model::{Engine, LearnedSimulator, parameter_values};
-use mrflow_app::rollout::{RolloutOptions, rollout_run};
+use mrflow_app::learned::{TrainProgress, rollout_pictures};
 use mrflow_app::simulate::{RunOptions, run_scene};
-use mrflow_app::train::{MetricLine, RunConfig, TrainOptions, read_metrics, train, weights_path};
+use mrflow_data::SplitName;
+use mrflow_learn::{
+    Engine, LearnError, LearnedSimulator, MetricLine, RolloutOptions, RunConfig, RunDir,
+    TrainOptions, TrainSummary, load_dataset, parameter_values, rollout_run, train_gns,
+};
+
+fn read_metrics(run: &Path) -> Result<Vec<MetricLine>, LearnError> {
+    RunDir::new(run).metrics()
+}
+
+fn weights_path(run: &Path, step: u64) -> PathBuf {
+    RunDir::new(run).weights(step)
+}
+
+/// Trains with the binaries' monitor (no bar), so `loss.png` is drawn as `train` draws it.
+fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<TrainSummary, LearnError> {
+    train_gns(cfg, opts, &mut TrainProgress::new(false))
+}
 
 /// Serialises the tests that initialise and train models. Burn draws initial weights lazily
 /// from the device's one generator (`device.seed` in `train`), which all tests of this
@@ -55,15 +70,10 @@ fn config(steps: u64, extra: &str) -> RunConfig {
          seed: 5\n{extra}",
         dataset().display()
     );
-    RunConfig::from_yaml(&yaml, Path::new("inline.yaml")).unwrap_or_else(|e| panic!("{e:#}"))
+    RunConfig::from_yaml(&yaml, Path::new("inline.yaml"), &[]).unwrap_or_else(|e| panic!("{e:#}"))
 }
 
-fn run(
-    cfg: &RunConfig,
-    dir: &Path,
-    resume: bool,
-    max_steps: Option<u64>,
-) -> mrflow_app::train::TrainSummary {
+fn run(cfg: &RunConfig, dir: &Path, resume: bool, max_steps: Option<u64>) -> TrainSummary {
     let device = common::cpu();
     train(
         cfg,
@@ -72,7 +82,6 @@ fn run(
             resume,
             device: &device,
             interrupt: Arc::new(AtomicBool::new(false)),
-            progress: false,
             max_steps,
         },
     )
@@ -103,18 +112,22 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
     assert!(dir.join("loss.png").exists() && dir.join("model.json").exists());
     let out = dir.join("rollout");
     let device = common::cpu();
-    let report = rollout_run(&RolloutOptions {
-        run: &dir,
-        split: SplitName::Test,
-        steps: Some(6),
-        trajectories: 1,
-        out: &out,
-        device: &device,
-        weights: None,
-        pictures: true,
-        engine: Engine::Auto,
-    })
+    let rollout = rollout_run(
+        &RolloutOptions {
+            run: &dir,
+            split: SplitName::Test,
+            steps: Some(6),
+            trajectories: 1,
+            out: &out,
+            device: &device,
+            weights: None,
+            engine: Engine::Auto,
+        },
+        &mut |_, _, _| (),
+    )
     .unwrap_or_else(|e| panic!("{e:#}"));
+    rollout_pictures(&out, &rollout).unwrap_or_else(|e| panic!("{e:#}"));
+    let report = rollout.report;
     println!(
         "MSE5 {:.3e} MSE_all {:.3e} constant velocity {:.3e}, Sinkhorn {:.3e}",
         report.mse5, report.mse_all, report.baseline_mse20, report.sinkhorn
@@ -137,7 +150,7 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
     // the fused CPU engine and Burn's operations roll the trained model out alike
     let mut sim = LearnedSimulator::load(&dir, &weights_path(&dir, 600), &device)
         .unwrap_or_else(|e| panic!("{e:#}"));
-    let seq = &mrflow_app::train::load_dataset(&cfg.data.source, 6)
+    let seq = &load_dataset(&cfg.data.source, 6)
         .expect("data")
         .test
         .sequences[0];
@@ -232,6 +245,7 @@ fn bad_run_configs_name_the_key() {
     let err = RunConfig::from_yaml(
         "data:\n  source: {format: mrflow, path: x}\n  nois_std: 1\n",
         Path::new("bad.yaml"),
+        &[],
     )
     .expect_err("unknown key")
     .to_string();
@@ -242,12 +256,14 @@ fn bad_run_configs_name_the_key() {
     let err = RunConfig::from_yaml(
         "data:\n  source: {format: mrflow, path: x}\nmodel: {latent: 0}\n",
         Path::new("zero.yaml"),
+        &[],
     )
     .expect_err("zero latent");
     assert!(format!("{err:#}").contains("latent"), "{err:#}");
     let err = RunConfig::from_yaml(
         "data:\n  source: {format: mrflow, path: x}\n  input_frames: 1\n",
         Path::new("short.yaml"),
+        &[],
     )
     .expect_err("one frame");
     assert!(format!("{err:#}").contains("input_frames"), "{err:#}");
@@ -255,6 +271,7 @@ fn bad_run_configs_name_the_key() {
     let cfg = RunConfig::from_yaml(
         "data:\n  source: {format: mrflow, path: /nonexistent/mrflow-data}\n",
         Path::new("missing.yaml"),
+        &[],
     )
     .expect("parses");
     let dir = common::temp_dir("learned-missing");
@@ -266,7 +283,6 @@ fn bad_run_configs_name_the_key() {
             resume: false,
             device: &device,
             interrupt: Arc::new(AtomicBool::new(false)),
-            progress: false,
             max_steps: None,
         },
     )
@@ -297,7 +313,6 @@ fn training_and_rollout_on_wgpu_match_the_cpu() {
                 resume,
                 device,
                 interrupt: Arc::new(AtomicBool::new(false)),
-                progress: false,
                 max_steps,
             },
         )
@@ -331,7 +346,7 @@ fn training_and_rollout_on_wgpu_match_the_cpu() {
         assert!((x - y).abs() <= 1e-3 * x.abs(), "flex {x} vs wgpu {y}");
     }
     // one rollout step of the CPU-trained weights on both devices
-    let seq = &mrflow_app::train::load_dataset(&cfg.data.source, 6)
+    let seq = &load_dataset(&cfg.data.source, 6)
         .expect("data")
         .test
         .sequences[0];

@@ -7,7 +7,7 @@ mod common;
 use mrflow_app::validate::rpf_profile;
 use mrflow_multires::MultiresError;
 use mrflow_sph::dual::DualSimulation;
-use mrflow_sph::{Scene, Simulation, SphError};
+use mrflow_sph::{Scene, Simulation, Solver, SphError};
 
 /// Fine-particle equivalents: a coarse particle counts `2^dim`.
 fn fine_equivalents(sim: &DualSimulation) -> usize {
@@ -296,7 +296,7 @@ fn a_restored_snapshot_continues_bit_for_bit() {
         straight.advance().unwrap();
         first.advance().unwrap();
     }
-    let snap = first.snapshot();
+    let snap = first.snapshot().unwrap();
     let mut second = DualSimulation::restore(&scene, &snap, &dev).unwrap();
     assert_eq!(second.state(), first.state());
     for _ in 0..900 {
@@ -304,14 +304,15 @@ fn a_restored_snapshot_continues_bit_for_bit() {
         second.advance().unwrap();
     }
     assert!(
-        straight.totals.splits > snap.totals.splits && straight.totals.merges > snap.totals.merges
+        straight.totals.splits > snap.counters.totals.splits
+            && straight.totals.merges > snap.counters.totals.merges
     );
     assert_eq!(second.state(), straight.state());
     assert_eq!((second.step, second.time), (straight.step, straight.time));
     assert_eq!(second.totals, straight.totals);
     // a snapshot of another capacity is refused
     let mut bad = snap.clone();
-    bad.kind.pop();
+    bad.frame.kind.pop();
     assert!(DualSimulation::restore(&scene, &bad, &dev).is_err());
 }
 
@@ -368,20 +369,30 @@ output: {every: 10}
 #[test]
 fn the_single_resolution_solver_refuses_a_dual_scene() {
     let scene = common::scene("rpf2d_mr", &[]);
-    let e = Simulation::new(&scene, &common::cpu())
-        .err()
-        .unwrap()
-        .to_string();
+    let e = Simulation::new(&scene, &common::cpu()).err().unwrap();
+    assert!(matches!(e, SphError::Resolution { .. }), "{e}");
+    assert!(e.to_string().contains("DualSimulation"), "{e}");
+    let single = common::scene("rpf2d", &[]);
+    let e = DualSimulation::new(&single, &common::cpu()).err().unwrap();
+    assert!(matches!(e, SphError::Resolution { .. }), "{e}");
     assert!(
-        e.contains("multi_resolution") && e.contains("DualSimulation"),
+        e.to_string().contains("multi_resolution") && e.to_string().contains("rpf2d"),
         "{e}"
     );
-    let single = common::scene("rpf2d", &[]);
-    let e = DualSimulation::new(&single, &common::cpu())
-        .err()
-        .unwrap()
-        .to_string();
-    assert!(e.contains("multi_resolution") && e.contains("rpf2d"), "{e}");
+    // mrflow_sph::start picks the solver a scene needs
+    let dev = common::cpu();
+    assert!(
+        mrflow_sph::start(&scene, &dev)
+            .unwrap()
+            .describe()
+            .starts_with("dual")
+    );
+    assert!(
+        mrflow_sph::start(&single, &dev)
+            .unwrap()
+            .describe()
+            .starts_with("fused")
+    );
 }
 
 #[test]

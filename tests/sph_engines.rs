@@ -287,7 +287,7 @@ fn wgpu_scatter_add_beyond_65535_rows_matches_the_cpu() {
     // Regression: burn 0.22.1's wgpu select_assign sums wrongly from 65,536 indices on;
     // scatter_add_rows chunks below that.
     use burn::tensor::{DType, Int, Tensor, TensorData};
-    use mrflow_sph::engine::tensor::scatter_add_rows;
+    use mrflow_graphs::scatter_add_rows;
     let gpu = burn::tensor::Device::wgpu(burn::tensor::DeviceKind::DefaultDevice);
     let (e, n) = (200_000usize, 3_200usize);
     let go = |dev: &burn::tensor::Device| -> Vec<f64> {

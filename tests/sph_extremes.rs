@@ -123,7 +123,7 @@ fn very_low_reynolds_number_names_the_viscous_bound_or_runs_with_auto_dt() {
     let mut sim = Simulation::new(&scene, &common::cpu()).unwrap();
     match sim.advance() {
         Err(SphError::TimeStep { limiter, bound, .. }) => {
-            assert!(limiter.starts_with("viscous"), "{limiter}");
+            assert_eq!(limiter, mrflow_sph::Limiter::Viscous, "{limiter}");
             assert!((bound - 0.125 * 0.05 * 0.05 / 66.7).abs() < 1e-12);
         }
         other => panic!("expected a time-step error, got {other:?}"),
@@ -163,7 +163,7 @@ fn high_reynolds_number_fails_on_the_acoustic_bound_instead_of_blowing_up() {
     };
     match err {
         SphError::TimeStep { limiter, step, .. } => {
-            assert!(limiter.starts_with("acoustic"), "{limiter}");
+            assert_eq!(limiter, mrflow_sph::Limiter::Acoustic, "{limiter}");
             assert!(step > 10, "{step}");
             let msg = err.to_string();
             assert!(msg.contains("dt = 5e-4"), "{msg}");

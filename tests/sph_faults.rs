@@ -5,9 +5,9 @@ mod common;
 
 use std::time::Duration;
 
-use mrflow_app::dataset::{Checkpoint, read_trajectory};
 use mrflow_app::simulate::{Outcome, RunOptions, run_scene};
-use mrflow_sph::{EngineKind, Particles, Simulation, SphError};
+use mrflow_data::read_trajectory;
+use mrflow_sph::{EngineKind, Particles, Simulation, SphError, checkpoint};
 
 #[test]
 fn nan_in_a_state_stops_the_run_naming_step_and_particle() {
@@ -102,10 +102,10 @@ fn a_diverging_run_keeps_the_frames_written_so_far() {
     };
     assert_eq!(run_scene(&scene, &opts).unwrap().outcome, Outcome::Complete);
     let ckpt_path = dir.join("checkpoint.npz");
-    let mut ckpt = Checkpoint::read(&ckpt_path).unwrap();
-    assert_eq!((ckpt.step, ckpt.frames), (50, 6));
-    ckpt.particles.velocities[2 * 5] = f64::INFINITY;
-    ckpt.write(&ckpt_path).unwrap();
+    let (mut snap, frames) = checkpoint::read(&ckpt_path).unwrap();
+    assert_eq!((snap.counters.step, frames), (50, 6));
+    snap.frame.velocities[2 * 5] = f64::INFINITY;
+    checkpoint::write(&ckpt_path, &snap, frames).unwrap();
     let mut longer = scene.clone();
     longer.t_end = 0.05;
     let meta_path = dir.join("metadata.json");
@@ -153,8 +153,10 @@ fn interrupted_run_resumes_to_the_same_dataset() {
     assert_eq!(meta["complete"], false);
     assert_eq!(meta["n_frames"], 4);
     assert_eq!(
-        Checkpoint::read(&broken.join("checkpoint.npz"))
+        checkpoint::read(&broken.join("checkpoint.npz"))
             .unwrap()
+            .0
+            .counters
             .step,
         60
     );

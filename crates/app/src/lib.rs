@@ -1,40 +1,32 @@
-//! mrflow's application layer: scene runs into datasets, validation against analytic
-//! solutions, benchmarks, plots, and the binaries that call them.
+//! mrflow's binaries and what they share: running scenes into datasets, the reports of
+//! validation, the dual-resolution trade-off and benchmarks, pictures and plots, the
+//! `--device` flag, and the progress and pictures of training and rollouts.
 //!
-//! The binaries (`src/bin/*`) are argument parsing plus one call into this library.
+//! The binaries (`src/bin/*`) are argument parsing plus one call into this library. Each
+//! sets mimalloc as its global allocator (the library does not, so nothing that links it
+//! inherits one): Burn's CPU backend allocates a fresh 10-15 MB buffer per tensor
+//! operation of the learned simulator, glibc serves those with mmap and returns them at
+//! free, so each op faults its pages in anew (about a quarter of a training step);
+//! mimalloc keeps them for reuse. This crate depends on
+//! every other mrflow crate and is the only one that uses `anyhow`.
 #![warn(missing_docs)]
-
-/// The allocator of every mrflow binary (and test) that links this crate. Burn's CPU
-/// backend allocates a fresh 10-15 MB buffer per tensor operation of the learned simulator;
-/// glibc serves those with mmap and returns them at free, so each op faults its pages in
-/// anew (about a quarter of a training step). mimalloc keeps them for reuse.
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Benchmarks.
 pub mod bench;
-/// Learning datasets: windows, statistics, LagrangeBench layout.
-pub mod data;
-/// Trajectory datasets (npz + JSON), checkpoints, atomic writes.
-pub mod dataset;
 /// The `--device` flag.
 pub mod device;
-/// Rollout metrics: position MSE over horizons, kinetic energy, Sinkhorn distance.
-pub mod metrics;
-/// The learned simulator: model description, loss, rollout step.
-pub mod model;
+/// Progress bars and pictures of training runs and rollouts.
+pub mod learned;
 /// Pictures of a dataset.
 pub mod pictures;
 /// PNG plots.
 pub mod plot;
-/// Rolling a trained model out and measuring it.
-pub mod rollout;
+/// Result files under `results/`: the command, commit and machine behind every figure.
+pub mod results;
 /// Running a scene into a dataset.
 pub mod simulate;
 /// Accuracy against cost of dual resolution.
 pub mod tradeoff;
-/// Training a learned simulator into a run directory.
-pub mod train;
 /// Validation against analytic solutions.
 pub mod validate;
 

@@ -5,24 +5,31 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use mrflow_sph::analytic::taylor_green_kinetic_energy;
-use mrflow_sph::scene::{BodyForce, InitialVelocity};
-
-use crate::dataset::{METADATA, Metadata, TRAJECTORY, read_trajectory};
 use crate::plot::{LinePlot, Mark, ParticlePlot, Series, line_plot, panels};
 use crate::validate::{PROFILE_BINS, rpf_profile};
+use mrflow_data::trajectory::{METADATA, Metadata, TRAJECTORY, read_trajectory};
+use mrflow_graphs::BodyForce;
+use mrflow_sph::analytic::taylor_green_kinetic_energy;
+use mrflow_sph::scene::InitialVelocity;
+use mrflow_sph::{Particles, Scene};
 
 /// Writes `snapshots.png`, `kinetic_energy.png` and, for RPF scenes, `profile.png` into
 /// the dataset directory `dir`; returns their paths.
 pub fn dataset_pictures(dir: &Path) -> Result<Vec<PathBuf>> {
-    let meta_path = dir.join(METADATA);
-    let meta: Metadata = serde_json::from_slice(
-        &std::fs::read(&meta_path).with_context(|| format!("reading {}", meta_path.display()))?,
-    )
-    .with_context(|| format!("parsing {}", meta_path.display()))?;
+    let meta = Metadata::read(dir)?;
+    let scene: Scene = serde_json::from_value(meta.scene.clone())
+        .with_context(|| format!("the scene in {}", dir.join(METADATA).display()))?;
     let traj = read_trajectory(&dir.join(TRAJECTORY))?;
     let (t_count, _, dim) = traj.shape;
-    let frame = |t: usize| traj.frame(t);
+    let frame = |t: usize| {
+        let f = traj.frame(t);
+        Particles {
+            dim,
+            positions: f.positions,
+            velocities: f.velocities,
+            mass: f.mass,
+        }
+    };
     let mut written = Vec::new();
     if t_count == 0 {
         return Ok(written);
@@ -61,14 +68,14 @@ pub fn dataset_pictures(dir: &Path) -> Result<Vec<PathBuf>> {
         let path = dir.join("snapshots.png");
         panels(
             &path,
-            &format!("{}: particles coloured by speed", meta.scene.name),
+            &format!("{}: particles coloured by speed", scene.name),
             &plots,
             None,
         )?;
         written.push(path);
     }
     // kinetic energy over time, with the analytic curve where one exists
-    let scene = &meta.scene;
+    let scene = &scene;
     let mut series = vec![Series {
         label: "SPH".into(),
         points: (0..t_count)

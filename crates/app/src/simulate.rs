@@ -1,27 +1,31 @@
-//! Running a scene into a dataset: progress, interruption, resumption, and the stops that
-//! keep what was written valid.
+//! Running a scene into a dataset, for both solvers through [`mrflow_sph::Solver`]:
+//! progress, interruption, resumption, and the stops that keep what was written valid.
+//!
+//! A flush writes `trajectory.npz`, then `checkpoint.npz` (the solver's state at the last
+//! written frame), then `metadata.json`, each atomically; a resumed run continues from the
+//! checkpoint and drops any frame written after it, so it gives bitwise the same dataset as
+//! an uninterrupted run (tested for both solvers).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
 
-use mrflow_sph::dual::DualSimulation;
-use mrflow_sph::{Scene, Simulation, SphError};
-
-use crate::dataset::{Checkpoint, DatasetWriter};
+use mrflow_data::trajectory::{CHECKPOINT, FORMAT, FrameRef, Metadata, TrajectoryWriter};
+use mrflow_sph::solver::{Frame, Snapshot, Solver, total_steps};
+use mrflow_sph::{Scene, checkpoint};
 
 /// How a run ended.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Outcome {
     /// Reached `t_end`.
     Complete,
-    /// Stopped by the interrupt flag; resume with the same scene.
+    /// Stopped by the interrupt flag or the step limit; resume with the same scene.
     Interrupted,
 }
 
@@ -50,7 +54,7 @@ pub struct RunOptions<'a> {
     pub out: &'a Path,
     /// Continue an interrupted run in `out`.
     pub resume: bool,
-    /// Device for the tensor engine.
+    /// Device for the tensor engine and the split/merge apply.
     pub device: &'a Device,
     /// Set to stop the run cleanly (Ctrl-C).
     pub interrupt: Arc<AtomicBool>,
@@ -82,133 +86,210 @@ impl<'a> RunOptions<'a> {
     }
 }
 
-/// Simulates `scene` and writes its dataset. A NaN stops the run with the step and the
-/// particle; the frames written before it stay valid on disk.
-pub fn run_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
-    let (mut sim, mut writer) = if opts.resume {
-        let (writer, ckpt) = DatasetWriter::resume(opts.out, scene)?;
+/// The dataset's metadata for `scene` on a solver with `slots` node slots.
+///
+/// # Errors
+/// When the scene cannot be serialised.
+pub fn metadata(scene: &Scene, slots: usize) -> Result<Metadata> {
+    Ok(Metadata {
+        format: FORMAT.into(),
+        dim: scene.dim(),
+        box_lo: vec![0.0; scene.dim()],
+        box_hi: scene.box_size.clone(),
+        periodic: scene.periodic.clone(),
+        dt_frame: scene.dt.map(|dt| dt * scene.output.every as f64),
+        steps_per_frame: scene.output.every,
+        n_particles: slots,
+        n_frames: 0,
+        connectivity_radius: scene.connectivity_radius(),
+        dx: scene.dx,
+        complete: false,
+        multi_resolution: scene.multi_resolution.is_some(),
+        body_force: scene.body_force.clone(),
+        scene: serde_json::to_value(scene).context("serialising the scene")?,
+    })
+}
+
+/// The dataset being written and the state its last frame belongs to.
+struct Sink {
+    writer: TrajectoryWriter,
+    /// The solver's state at the last written frame, and the frame count it belongs to.
+    at_frame: (Snapshot, usize),
+    unflushed: bool,
+    last_flush: Instant,
+}
+
+impl Sink {
+    /// Appends the solver's current frame and remembers its state.
+    fn push(&mut self, solver: &dyn Solver) -> Result<()> {
+        let snap = solver.snapshot()?;
+        self.writer.push(frame_ref(&snap.frame))?;
+        self.at_frame = (snap, self.writer.n_frames());
+        self.unflushed = true;
+        Ok(())
+    }
+
+    /// Writes the frames, the checkpoint of the last frame and the metadata.
+    fn flush(&mut self, complete: bool) -> Result<()> {
+        self.writer.write_frames(complete)?;
+        let (snap, frames) = &self.at_frame;
+        checkpoint::write(&self.writer.dir().join(CHECKPOINT), snap, *frames)?;
+        self.writer.write_metadata()?;
+        self.unflushed = false;
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+}
+
+fn frame_ref(f: &Frame) -> FrameRef<'_> {
+    FrameRef {
+        time: f.time,
+        positions: &f.positions,
+        velocities: &f.velocities,
+        mass: &f.mass,
+        kind: &f.kind,
+    }
+}
+
+/// The solver and the dataset of a fresh or a resumed run.
+fn open(scene: &Scene, opts: &RunOptions) -> Result<(Box<dyn Solver>, Sink)> {
+    if opts.resume {
+        let meta = Metadata::read(opts.out)?;
+        if meta.scene != serde_json::to_value(scene)? {
+            bail!(
+                "{} was made by a different scene (name `{}`); resuming needs the same scene \
+                 and overrides",
+                opts.out.join(mrflow_data::trajectory::METADATA).display(),
+                meta.scene
+                    .get("name")
+                    .and_then(|n| n.as_str())
+                    .unwrap_or("?")
+            );
+        }
+        let (snap, frames) = checkpoint::read(&opts.out.join(CHECKPOINT))?;
+        let writer = TrajectoryWriter::resume(opts.out, frames)?;
         info!(
-            step = ckpt.step,
-            time = ckpt.time,
-            frames = ckpt.frames,
+            step = snap.counters.step,
+            time = snap.frame.time,
+            frames,
             "resuming"
         );
-        let sim =
-            Simulation::from_particles(scene, ckpt.particles, ckpt.step, ckpt.time, opts.device)?;
-        (sim, writer)
-    } else {
-        let sim = Simulation::new(scene, opts.device)?;
-        let p = sim.particles()?;
-        let mut writer = DatasetWriter::create(opts.out, scene, &p.mass)?;
-        writer.push(0.0, &p);
-        writer.flush(Some(&checkpoint(&sim, writer.n_frames())?), false)?;
-        (sim, writer)
+        let solver = mrflow_sph::restore(scene, &snap, opts.device)?;
+        let sink = Sink {
+            writer,
+            at_frame: (snap, frames),
+            unflushed: false,
+            last_flush: Instant::now(),
+        };
+        return Ok((solver, sink));
+    }
+    let solver = mrflow_sph::start(scene, opts.device)?;
+    let writer = TrajectoryWriter::create(opts.out, metadata(scene, solver.n_slots())?)?;
+    let mut sink = Sink {
+        writer,
+        at_frame: (solver.snapshot()?, 0),
+        unflushed: false,
+        last_flush: Instant::now(),
     };
-    let n = sim.particles()?.len();
-    info!(particles = n, engine = %sim.describe(), scene = %scene.name, "simulating");
-    let bar = progress_bar(&sim, opts.progress);
+    sink.push(solver.as_ref())?;
+    sink.flush(false)?;
+    Ok((solver, sink))
+}
+
+/// Simulates `scene` (single or dual resolution) and writes its dataset. A NaN stops the
+/// run with the step and the particle; the frames written before it stay valid on disk.
+///
+/// # Errors
+/// Scene, solver and file errors, with what was left on disk.
+pub fn run_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
+    let (mut solver, mut sink) = open(scene, opts)?;
+    info!(
+        particles = solver.n_particles(),
+        slots = solver.n_slots(),
+        engine = %solver.describe(),
+        scene = %scene.name,
+        "simulating"
+    );
+    let bar = progress_bar(solver.as_ref(), opts.progress);
     let start = Instant::now();
-    let start_step = sim.step;
-    let mut last_flush = Instant::now();
-    let mut unflushed = false;
+    let start_step = solver.step();
+    let mut particle_steps = 0.0;
     let outcome = loop {
-        if sim.finished() {
+        if solver.finished() {
             break Outcome::Complete;
         }
         if opts.interrupt.load(Ordering::SeqCst)
-            || opts.max_steps.is_some_and(|m| sim.step - start_step >= m)
+            || opts
+                .max_steps
+                .is_some_and(|m| solver.step() - start_step >= m)
         {
             break Outcome::Interrupted;
         }
-        match sim.advance() {
-            Ok(_) => {}
-            Err(e) => {
-                if unflushed {
-                    writer.flush(Some(&last_checkpoint(&writer, &sim)?), false)?;
-                }
-                bar.abandon();
-                return Err(e).with_context(|| stopped(&writer, opts.out));
+        particle_steps += solver.n_particles() as f64;
+        if let Err(e) = solver.advance() {
+            if sink.unflushed {
+                sink.flush(false)?;
+            }
+            bar.abandon();
+            return Err(e).with_context(|| stopped(&sink.writer, opts.out));
+        }
+        if solver.step().is_multiple_of(scene.output.every) || solver.finished() {
+            sink.push(solver.as_ref())?;
+            if sink.last_flush.elapsed() >= opts.flush_interval {
+                sink.flush(false)?;
             }
         }
-        if sim.step % scene.output.every == 0 || sim.finished() {
-            writer.push(sim.time, &sim.particles()?);
-            unflushed = true;
-            if last_flush.elapsed() >= opts.flush_interval {
-                writer.flush(Some(&checkpoint(&sim, writer.n_frames())?), false)?;
-                last_flush = Instant::now();
-                unflushed = false;
-            }
-        }
-        bar.set_position(progress_position(&sim));
-        if sim.step % 50 == 0 {
-            bar.set_message(format!(
-                "t = {:.4}  |v|max = {:.3}",
-                sim.time, sim.last.max_speed
-            ));
+        bar.set_position(progress_position(solver.as_ref()));
+        if solver.step().is_multiple_of(50) {
+            bar.set_message(solver.status());
         }
     };
-    let complete = outcome == Outcome::Complete;
-    if unflushed || complete {
-        // frames are pushed only at output steps, so the checkpoint is taken there too
-        let ckpt = if sim.step % scene.output.every == 0 || complete {
-            checkpoint(&sim, writer.n_frames())?
-        } else {
-            last_checkpoint(&writer, &sim)?
-        };
-        writer.flush(Some(&ckpt), complete)?;
-    }
+    sink.flush(outcome == Outcome::Complete)?;
     bar.finish_and_clear();
-    let wall = start.elapsed();
-    let steps = sim.step - start_step;
-    if outcome == Outcome::Interrupted {
-        warn!(step = sim.step, "interrupted; continue with --resume");
+    let totals = sink.at_frame.0.counters.totals;
+    if totals.passes > 0 {
+        info!(
+            splits = totals.splits,
+            merges = totals.merges,
+            kinetic_energy_removed = totals.kinetic_energy_lost,
+            worst_pass_mass_change = totals.max_mass_error,
+            worst_pass_momentum_change = totals.max_momentum_error,
+            "split/merge passes"
+        );
     }
+    if outcome == Outcome::Interrupted {
+        warn!(step = solver.step(), "interrupted; continue with --resume");
+    }
+    let wall = start.elapsed();
     Ok(RunSummary {
         outcome,
-        steps: sim.step,
-        frames: writer.n_frames(),
+        steps: solver.step(),
+        frames: sink.writer.n_frames(),
         wall,
-        particle_steps_per_second: (steps as f64 * n as f64) / wall.as_secs_f64().max(1e-9),
-        engine: sim.describe(),
+        particle_steps_per_second: particle_steps / wall.as_secs_f64().max(1e-9),
+        engine: solver.describe(),
         dir: opts.out.to_path_buf(),
     })
 }
 
-fn checkpoint(sim: &Simulation, frames: usize) -> Result<Checkpoint, SphError> {
-    Ok(Checkpoint {
-        particles: sim.particles()?,
-        step: sim.step,
-        time: sim.time,
-        frames,
-    })
-}
-
-/// The state at the last written frame, rebuilt from the writer's arrays, for a flush
-/// between output steps (after an interrupt or an error).
-fn last_checkpoint(writer: &DatasetWriter, sim: &Simulation) -> Result<Checkpoint> {
-    writer
-        .last_checkpoint(sim.scene.output.every)
-        .context("no frame to checkpoint")
-}
-
-fn progress_position(sim: &Simulation) -> u64 {
-    match sim.total_steps() {
-        Some(_) => sim.step,
-        None => (1000.0 * sim.time / sim.scene.t_end) as u64,
+fn progress_position(solver: &dyn Solver) -> u64 {
+    match total_steps(solver.scene()) {
+        Some(_) => solver.step(),
+        None => (1000.0 * solver.time() / solver.scene().t_end) as u64,
     }
 }
 
-fn progress_bar(sim: &Simulation, show: bool) -> ProgressBar {
-    let bar = match sim.total_steps() {
+fn progress_bar(solver: &dyn Solver, show: bool) -> ProgressBar {
+    let bar = match total_steps(solver.scene()) {
         Some(n) => styled_bar(show, n, "steps"),
         None => styled_bar(show, 1000, "permille of t_end"),
     };
-    bar.set_position(progress_position(sim));
+    bar.set_position(progress_position(solver));
     bar
 }
 
 /// A progress bar of `len` `unit`s, hidden unless `show`.
-pub(crate) fn styled_bar(show: bool, len: u64, unit: &str) -> ProgressBar {
+pub fn styled_bar(show: bool, len: u64, unit: &str) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
     }
@@ -223,106 +304,11 @@ pub(crate) fn styled_bar(show: bool, len: u64, unit: &str) -> ProgressBar {
 }
 
 /// What a run that stopped on an error left on disk.
-fn stopped(writer: &DatasetWriter, out: &Path) -> String {
+fn stopped(writer: &TrajectoryWriter, out: &Path) -> String {
     format!(
         "simulation stopped; {} frames up to t = {:.4} are in {}",
         writer.n_frames(),
         writer.times().last().copied().unwrap_or(0.0),
         out.display()
     )
-}
-
-/// Simulates a dual-resolution `scene` (one with `multi_resolution`) and writes its
-/// dataset of node slots (see [`crate::dataset`]): progress, Ctrl-C and a step limit stop
-/// it cleanly with the frames so far, and `resume` continues it from its last frame, bit
-/// for bit as if it had not stopped.
-pub fn run_dual_scene(scene: &Scene, opts: &RunOptions) -> Result<RunSummary> {
-    let (mut sim, mut writer, mut snap) = if opts.resume {
-        let (writer, snap, frames) = DatasetWriter::resume_dual(opts.out, scene)?;
-        info!(step = snap.step, time = snap.time, frames, "resuming");
-        let sim = DualSimulation::restore(scene, &snap, opts.device)?;
-        (sim, writer, snap)
-    } else {
-        let sim = DualSimulation::new(scene, opts.device)?;
-        let mut writer = DatasetWriter::create_dual(opts.out, scene, sim.capacity().nodes)?;
-        writer.push_dual(0.0, &sim.state())?;
-        let snap = sim.snapshot();
-        writer.flush_dual(&snap, writer.n_frames(), false)?;
-        (sim, writer, snap)
-    };
-    let capacity = sim.capacity().nodes;
-    info!(
-        particles = sim.len(),
-        capacity,
-        scene = %scene.name,
-        "simulating (dual resolution, fused f64)"
-    );
-    let bar = styled_bar(opts.progress, 1000, "permille of t_end");
-    bar.set_position((1000.0 * sim.time / scene.t_end) as u64);
-    let start = Instant::now();
-    let start_step = sim.step;
-    let mut last_flush = Instant::now();
-    let mut particle_steps = 0.0;
-    // frames in the writer that `snap` (the state at the last frame) belongs to
-    let mut snap_frames = writer.n_frames();
-    let outcome = loop {
-        if sim.finished() {
-            break Outcome::Complete;
-        }
-        if opts.interrupt.load(Ordering::SeqCst)
-            || opts.max_steps.is_some_and(|m| sim.step - start_step >= m)
-        {
-            break Outcome::Interrupted;
-        }
-        particle_steps += sim.len() as f64;
-        if let Err(e) = sim.advance() {
-            writer.flush_dual(&snap, snap_frames, false)?;
-            bar.abandon();
-            return Err(e).with_context(|| stopped(&writer, opts.out));
-        }
-        if sim.step % scene.output.every == 0 || sim.finished() {
-            writer.push_dual(sim.time, &sim.state())?;
-            snap = sim.snapshot();
-            snap_frames = writer.n_frames();
-            if last_flush.elapsed() >= opts.flush_interval {
-                writer.flush_dual(&snap, snap_frames, false)?;
-                last_flush = Instant::now();
-            }
-        }
-        bar.set_position((1000.0 * sim.time / scene.t_end) as u64);
-        if sim.step % 50 == 0 {
-            let t = sim.totals;
-            bar.set_message(format!(
-                "t = {:.4}  {} particles  {} splits  {} merges",
-                sim.time,
-                sim.len(),
-                t.splits,
-                t.merges
-            ));
-        }
-    };
-    writer.flush_dual(&snap, snap_frames, outcome == Outcome::Complete)?;
-    bar.finish_and_clear();
-    let t = sim.totals;
-    info!(
-        splits = t.splits,
-        merges = t.merges,
-        kinetic_energy_removed = t.kinetic_energy_lost,
-        worst_pass_mass_change = t.max_mass_error,
-        worst_pass_momentum_change = t.max_momentum_error,
-        "split/merge passes"
-    );
-    if outcome == Outcome::Interrupted {
-        warn!(step = sim.step, "interrupted; continue with --resume");
-    }
-    let wall = start.elapsed();
-    Ok(RunSummary {
-        outcome,
-        steps: sim.step,
-        frames: writer.n_frames(),
-        wall,
-        particle_steps_per_second: particle_steps / wall.as_secs_f64().max(1e-9),
-        engine: "dual resolution, fused f64 on the host".into(),
-        dir: opts.out.to_path_buf(),
-    })
 }

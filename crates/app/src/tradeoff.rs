@@ -153,7 +153,7 @@ pub fn run_tradeoff(
         s.dx = spacing;
         s.dt = Some(validation_dt(&s, 1.3));
         s.t_end = t_end;
-        s.validate(Path::new(&format!("{} (dx = {spacing})", s.name)))?;
+        s.revalidate(Path::new(&format!("{} (dx = {spacing})", s.name)))?;
         let mut sim = Simulation::new(&s, device)?;
         let n0 = sim.particles()?.len();
         let mut points = Vec::new();

@@ -7,8 +7,9 @@ use anyhow::{Context, Result, bail};
 use burn::tensor::Device;
 use serde::Serialize;
 
+use mrflow_graphs::BodyForce;
 use mrflow_sph::analytic::{reverse_poiseuille_ux, taylor_green_kinetic_energy};
-use mrflow_sph::scene::{BodyForce, InitialVelocity};
+use mrflow_sph::scene::InitialVelocity;
 use mrflow_sph::{Particles, Scene, Simulation};
 
 use crate::plot::{LinePlot, Mark, Series, line_plot};
@@ -106,7 +107,7 @@ pub fn run_to_times(
     s.dx = dx;
     s.dt = Some(dt);
     s.t_end = times.last().copied().context("no times given")?;
-    s.validate(Path::new(&format!("{} (dx = {dx})", scene.name)))?;
+    s.revalidate(Path::new(&format!("{} (dx = {dx})", scene.name)))?;
     let mut sim = Simulation::new(&s, device)?;
     let mut out = Vec::new();
     for &t in times {

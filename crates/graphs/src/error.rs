@@ -1,5 +1,23 @@
 //! Errors of the geometry and neighbour-search code.
 
+/// The two capacities of a padded graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Slots {
+    /// Node slots.
+    Nodes,
+    /// Edge slots.
+    Edges,
+}
+
+impl std::fmt::Display for Slots {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Nodes => "nodes",
+            Self::Edges => "edges",
+        })
+    }
+}
+
 /// Everything that can go wrong while building a box or searching neighbours.
 #[derive(Debug, thiserror::Error)]
 pub enum GraphsError {
@@ -103,8 +121,8 @@ pub enum GraphsError {
          (raise the {what} capacity to at least {needed})"
     )]
     Capacity {
-        /// `nodes` or `edges`.
-        what: &'static str,
+        /// Which capacity.
+        what: Slots,
         /// How many the graph needs (nodes: the particles plus one padding node).
         needed: usize,
         /// How many the capacity holds.

@@ -2,9 +2,7 @@
 //! distance that every neighbour search in this crate uses to decide whether an edge exists.
 
 use crate::error::GraphsError;
-
-/// Every `f64` of magnitude at least 2^52 is an integer.
-const INTEGER_THRESHOLD: f64 = 4_503_599_627_370_496.0;
+use crate::real::Real;
 
 /// An axis-aligned box `[lo, hi)` in 2 or 3 dimensions, periodic along the axes flagged in
 /// `periodic`.
@@ -158,78 +156,65 @@ impl PeriodicBox {
         sum
     }
 
-    /// Maps `x` into `[lo, hi)` along the periodic axes, leaving the other axes alone.
+    /// Maps `x` into `[lo, hi)` along the periodic axes, leaving the other axes alone, in
+    /// `f64` or `f32` (the box's bounds converted to `T`).
     ///
     /// Non-finite coordinates are left unchanged.
     ///
     /// # Panics
     /// If `x` does not have [`dim`](Self::dim) entries.
     #[inline]
-    pub fn wrap(&self, x: &mut [f64]) {
+    pub fn wrap<T: Real>(&self, x: &mut [T]) {
         let dim = self.dim();
         assert!(x.len() == dim, "wrap needs a point of dimension {dim}");
         for (k, v) in x.iter_mut().enumerate() {
             if self.periodic[k] {
-                *v = wrap_coordinate(*v, self.lo[k], self.hi[k], self.lengths[k]);
+                *v = wrap_coordinate(
+                    *v,
+                    T::of(self.lo[k]),
+                    T::of(self.hi[k]),
+                    T::of(self.lengths[k]),
+                );
             }
         }
     }
 }
 
 /// Minimum image `d - L round(d / L)` of one displacement component `d` along an axis of length
-/// `L = length`.
+/// `L = length` (`round` half away from zero); `d` itself on a non-periodic axis. The one minimum
+/// image of mrflow: the neighbour searches, the solver's force loops (in f32 and f64) and every
+/// host-side displacement call it, and [`crate::tensor::BoxRows::minimum_image`] is the same
+/// formula on tensors.
 ///
 /// When `|d| <= L / 4`, `round(d / L)` is a zero and the formula gives exactly `d + 0.0` (`d`, with
 /// `-0.0` turned into `+0.0`), so that case skips the division: it is almost every pair of a
-/// neighbour search.
+/// neighbour search or a force loop.
 #[inline(always)]
-fn min_image(d: f64, length: f64, periodic: bool) -> f64 {
+pub fn min_image<T: Real>(d: T, length: T, periodic: bool) -> T {
     if !periodic {
         d
-    } else if d.abs() <= 0.25 * length {
-        d + 0.0
+    } else if d.abs() <= T::QUARTER * length {
+        d + T::zero()
     } else {
-        d - length * round_half_away(d / length)
+        d - length * (d / length).round_half_away()
     }
 }
 
-/// Wraps one coordinate into `[lo, hi)`; `length = hi - lo`.
+/// Wraps one coordinate into `[lo, hi)`: `lo + (x - lo) mod length`, `length = hi - lo`.
 #[inline]
-pub(crate) fn wrap_coordinate(x: f64, lo: f64, hi: f64, length: f64) -> f64 {
-    if (lo..hi).contains(&x) || !x.is_finite() {
+pub(crate) fn wrap_coordinate<T: Real>(x: T, lo: T, hi: T, length: T) -> T {
+    if (x >= lo && x < hi) || !x.is_finite() {
         return x;
     }
-    let wrapped = lo + (x - lo).rem_euclid(length);
+    // `rem_euclid` (as std defines it for floats)
+    let r = (x - lo) % length;
+    let wrapped = lo + if r < T::zero() { r + length.abs() } else { r };
     // Rounding can land exactly on `hi` (or, for huge `x`, outside): `hi` is the image of `lo`.
-    if (lo..hi).contains(&wrapped) {
+    if wrapped >= lo && wrapped < hi {
         wrapped
     } else {
         lo
     }
-}
-
-/// `x.round()` (half away from zero) for every `f64`, bit for bit, without the libm call that
-/// `f64::round` becomes on baseline x86-64: this sits in the innermost loop of the neighbour
-/// search.
-#[inline(always)]
-fn round_half_away(x: f64) -> f64 {
-    // Also lets NaN (and infinities) through unchanged.
-    if x.is_nan() || x.abs() >= INTEGER_THRESHOLD {
-        return x;
-    }
-    // Truncation toward zero, exact below 2^52.
-    let t = (x as i64) as f64;
-    // Exact: `t` holds the leading bits of `x`.
-    let frac = x - t;
-    let r = if frac >= 0.5 {
-        t + 1.0
-    } else if frac <= -0.5 {
-        t - 1.0
-    } else {
-        t
-    };
-    // `f64::round` keeps the sign of `x`, also for results of zero (`(-0.3).round() == -0.0`).
-    r.copysign(x)
 }
 
 #[cfg(test)]
@@ -258,8 +243,8 @@ mod tests {
             0.5000000000000001,
             4503599627370495.5,
             -4503599627370495.5,
-            INTEGER_THRESHOLD,
-            -INTEGER_THRESHOLD,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_496.0,
             1e300,
             -1e300,
             f64::MIN_POSITIVE,
@@ -277,7 +262,7 @@ mod tests {
             values.push(f64::from_bits(rng.random::<u64>()));
         }
         for x in values {
-            let (ours, std) = (round_half_away(x), x.round());
+            let (ours, std) = (x.round_half_away(), x.round());
             assert!(
                 ours.to_bits() == std.to_bits() || (ours.is_nan() && std.is_nan()),
                 "round({x:e}): {ours:e} vs {std:e}"
@@ -307,6 +292,26 @@ mod tests {
                 formula(d, l).to_bits(),
                 "d = {d:e}, L = {l:e}"
             );
+        }
+    }
+
+    #[test]
+    fn f32_min_image_equals_the_formula_bit_for_bit() {
+        let formula = |d: f32, l: f32| d - l * (d / l).round();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut cases = vec![(0.0f32, 1.0f32), (-0.0, 1.0), (0.5, 1.0), (-0.75, 1.0)];
+        for _ in 0..100_000 {
+            let l: f32 = rng.random_range(1e-3..1e3);
+            cases.push((rng.random_range(-3.0..3.0) * l, l));
+            cases.push((rng.random_range(-0.3..0.3) * l, l));
+        }
+        for (d, l) in cases {
+            assert_eq!(
+                min_image(d, l, true).to_bits(),
+                formula(d, l).to_bits(),
+                "d = {d:e}, L = {l:e}"
+            );
+            assert_eq!(min_image(d, l, false).to_bits(), d.to_bits());
         }
     }
 
@@ -404,7 +409,7 @@ mod tests {
             (-0.15, 0.85),
             (0.5, 0.5),
         ] {
-            let mut p = [x, 7.0];
+            let mut p: [f64; 2] = [x, 7.0];
             b.wrap(&mut p);
             assert!((p[0] - want).abs() < 1e-12, "wrap({x}) = {}", p[0]);
             assert_eq!(p[1], 7.0, "open axis untouched");

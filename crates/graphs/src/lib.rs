@@ -25,14 +25,23 @@
 
 /// Errors of box construction and neighbour search.
 pub mod error;
+/// The body force of a scene, for the solver and the learned simulator alike.
+pub mod force;
 /// The periodic box and the canonical minimum-image distance.
 pub mod geometry;
 /// Radius neighbour search: cell list, k-d tree and brute force.
 pub mod neighbors;
+/// `f32` and `f64` as the host arithmetic of searches, force loops and the minimum image.
+pub mod real;
+/// Scatter-add and the box geometry as tensor operations.
+pub mod tensor;
 /// The padded `GraphsTuple` of the learned simulator, built on the host, used on a device.
 pub mod tuple;
 
-pub use error::GraphsError;
-pub use geometry::PeriodicBox;
+pub use error::{GraphsError, Slots};
+pub use force::BodyForce;
+pub use geometry::{PeriodicBox, min_image};
 pub use neighbors::{NeighborList, Radius, SearchMethod, search};
+pub use real::Real;
+pub use tensor::{BoxRows, SCATTER_CHUNK, scatter_add_rows};
 pub use tuple::{Capacity, GraphSample, GraphsTuple, HostGraph, masked_mean};

@@ -15,7 +15,7 @@
 
 use burn::prelude::*;
 
-use crate::error::GraphsError;
+use crate::error::{GraphsError, Slots};
 use crate::geometry::PeriodicBox;
 use crate::neighbors::{Radius, SearchMethod, search};
 
@@ -172,7 +172,7 @@ impl HostGraph {
         let n_node = node_offsets[samples.len()];
         if n_node + 1 > capacity.nodes {
             return Err(GraphsError::Capacity {
-                what: "nodes",
+                what: Slots::Nodes,
                 needed: n_node + 1,
                 capacity: capacity.nodes,
             });
@@ -265,7 +265,7 @@ impl HostGraph {
             let needed = g.senders.len() + list.n_edges();
             if needed > capacity.edges {
                 return Err(GraphsError::Capacity {
-                    what: "edges",
+                    what: Slots::Edges,
                     needed,
                     capacity: capacity.edges,
                 });

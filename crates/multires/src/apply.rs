@@ -9,7 +9,7 @@
 use burn::tensor::{DType, Device, Int, Tensor, TensorData};
 
 use crate::Plan;
-use crate::tensor::scatter_add_rows;
+use mrflow_graphs::{BoxRows, PeriodicBox, scatter_add_rows};
 
 /// Per-particle state with a fixed number of rows (live particles and padding).
 #[derive(Clone, Debug)]
@@ -27,46 +27,6 @@ pub struct Nodes {
     /// `[nodes, f]` intensive per-particle quantities (density, latent features): merges
     /// give the mass-weighted mean of the members, splits copy the parent's to each daughter.
     pub fields: Option<Tensor<2>>,
-}
-
-/// Box geometry the apply step needs for minimum-image centres of mass and wrapping.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Periodicity {
-    /// Box lower corner.
-    pub lo: Vec<f64>,
-    /// Edge lengths.
-    pub lengths: Vec<f64>,
-    /// Periodic axes.
-    pub periodic: Vec<bool>,
-}
-
-impl Periodicity {
-    /// The periodicity of a [`mrflow_graphs::PeriodicBox`].
-    pub fn of(geometry: &mrflow_graphs::PeriodicBox) -> Self {
-        Self {
-            lo: geometry.lo().to_vec(),
-            lengths: geometry.lengths().to_vec(),
-            periodic: geometry.periodic().to_vec(),
-        }
-    }
-
-    /// `[1, dim]` rows of the lower corner, the edge lengths, and the edge lengths on
-    /// periodic axes with 0 on open ones.
-    fn rows(&self, device: &Device, dtype: DType) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
-        let dim = self.lengths.len();
-        let row =
-            |v: Vec<f64>| Tensor::<2>::from_data(TensorData::new(v, [1, dim]), (device, dtype));
-        let period = (0..dim)
-            .map(|k| {
-                if self.periodic[k] {
-                    self.lengths[k]
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        (row(self.lo.clone()), row(self.lengths.clone()), row(period))
-    }
 }
 
 /// Device copies of a plan's index lists.
@@ -143,32 +103,13 @@ fn drop_sink(t: Tensor<2>) -> Tensor<2> {
     t.narrow(0, 0, n - 1)
 }
 
-/// `x - L round(x / L)` on periodic axes.
-fn minimum_image(d: Tensor<2>, geo: &Periodicity, device: &Device, dtype: DType) -> Tensor<2> {
-    if !geo.periodic.iter().any(|&p| p) {
-        return d;
-    }
-    let (_, length, period) = geo.rows(device, dtype);
-    d.clone() - (d / length).round() * period
-}
-
-/// Wraps positions into `[lo, lo + L)` on periodic axes.
-fn wrap(x: Tensor<2>, geo: &Periodicity, device: &Device, dtype: DType) -> Tensor<2> {
-    if !geo.periodic.iter().any(|&p| p) {
-        return x;
-    }
-    let (lo, length, period) = geo.rows(device, dtype);
-    let rel = x - lo.clone();
-    rel.clone() - (rel / length).floor() * period + lo
-}
-
 /// Merges the plan's groups: each becomes one coarse particle in member 0's slot with
 /// the group's mass, centre of mass (minimum image) and mass-weighted velocity; the other
 /// members' slots become padding.
 ///
 /// # Shapes
 /// `nodes` fields `[n, dim]` / `[n, 1]` in, the same out.
-pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity) -> Nodes {
+pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &PeriodicBox) -> Nodes {
     let [n, dim] = nodes.positions.dims();
     let (device, dtype) = (nodes.positions.device(), nodes.positions.dtype());
     let (m_ops, g) = (plan.merges, plan.group);
@@ -188,20 +129,17 @@ pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity) -> Nodes {
     let vm = v.clone().select(0, idx.clone()).reshape([m_ops, g, dim]);
     let mm = m.clone().select(0, idx.clone()).reshape([m_ops, g, 1]); // [M, G, 1]
     let lead = xm.clone().narrow(1, 0, 1); // [M, 1, dim]
-    let offsets = minimum_image(
-        (xm - lead.clone()).reshape([m_ops * g, dim]),
-        geo,
-        &device,
-        dtype,
-    )
-    .reshape([m_ops, g, dim]);
+    let rows = BoxRows::new(geo, &device, dtype);
+    let offsets = rows
+        .minimum_image((xm - lead.clone()).reshape([m_ops * g, dim]))
+        .reshape([m_ops, g, dim]);
     let mass = mm.clone().sum_dim(1).reshape([m_ops, 1]); // [M, 1]
     let valid = plan.merge_valid.clone(); // [M, 1]
     // padding groups have zero mass: divide by 1 there, the weights are zero anyway
     let safe = mass.clone() + valid.clone().neg().add_scalar(1.0);
     let com = lead.reshape([m_ops, dim])
         + (offsets * mm.clone()).sum_dim(1).reshape([m_ops, dim]) / safe.clone();
-    let com = wrap(com, geo, &device, dtype);
+    let com = rows.wrap(com);
     let vel = (vm * mm.clone()).sum_dim(1).reshape([m_ops, dim]) / safe.clone();
     let field_means = fields.as_ref().map(|f| {
         let c = f.dims()[1];
@@ -241,7 +179,7 @@ pub fn merge(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity) -> Nodes {
 ///
 /// # Shapes
 /// `nodes` fields `[n, dim]` / `[n, 1]` in, the same out.
-pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) -> Nodes {
+pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &PeriodicBox, dx_fine: f64) -> Nodes {
     let [n, dim] = nodes.positions.dims();
     let (device, dtype) = (nodes.positions.device(), nodes.positions.dtype());
     let (s_ops, g) = (plan.splits, plan.group);
@@ -265,12 +203,8 @@ pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) 
     let corners = Tensor::<2>::from_data(TensorData::new(corners, [g, dim]), (&device, dtype))
         .reshape([1, g, dim]);
     let xp = x.clone().select(0, parent.clone()).reshape([s_ops, 1, dim]);
-    let daughters_x = wrap(
-        (xp + corners).reshape([s_ops * g, dim]),
-        geo,
-        &device,
-        dtype,
-    );
+    let daughters_x =
+        BoxRows::new(geo, &device, dtype).wrap((xp + corners).reshape([s_ops * g, dim]));
     let rep = |t: Tensor<2>, c: usize| {
         t.reshape([s_ops, 1, c])
             .expand([s_ops, g, c])
@@ -307,6 +241,6 @@ pub fn split(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) 
 }
 
 /// Merges, then splits: one pass of `plan`.
-pub fn apply(nodes: Nodes, plan: &PlanTensors, geo: &Periodicity, dx_fine: f64) -> Nodes {
+pub fn apply(nodes: Nodes, plan: &PlanTensors, geo: &PeriodicBox, dx_fine: f64) -> Nodes {
     split(merge(nodes, plan, geo), plan, geo, dx_fine)
 }

@@ -14,9 +14,8 @@ pub mod apply;
 pub mod assign;
 pub mod error;
 pub mod region;
-pub mod tensor;
 
-pub use apply::{Nodes, Periodicity, PlanTensors};
+pub use apply::{Nodes, PlanTensors};
 pub use assign::{AssignParams, Capacity, NodeView, Plan, PlanReport, plan};
 pub use error::MultiresError;
 pub use region::{Region, Shape, coarse_score};

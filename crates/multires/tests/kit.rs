@@ -7,8 +7,7 @@ use burn::tensor::{DType, Device, Tensor, TensorData};
 use mrflow_graphs::PeriodicBox;
 use mrflow_multires::apply::{apply, merge, split};
 use mrflow_multires::{
-    AssignParams, Capacity, MultiresError, NodeView, Nodes, Periodicity, Plan, PlanTensors, Region,
-    Shape, plan,
+    AssignParams, Capacity, MultiresError, NodeView, Nodes, Plan, PlanTensors, Region, Shape, plan,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -294,7 +293,7 @@ fn merges_and_splits_conserve_mass_and_momentum_and_account_for_every_particle()
         p.check_capacity().unwrap();
         let dev = cpu();
         let pt = PlanTensors::new(&p, &dev, DType::F64);
-        let geo = Periodicity::of(region.geometry());
+        let geo = region.geometry().clone();
         let after = Host::from_device(&apply(before.to_device(&dev), &pt, &geo, dx_f), dim);
         check_identity(&before, &after, &p);
         let (m0, m1) = (before.mass(), after.mass());
@@ -360,7 +359,7 @@ fn split_keeps_kinetic_energy_and_merge_loses_the_internal_part() {
         }
     }
     let dev = cpu();
-    let geo = Periodicity::of(region.geometry());
+    let geo = region.geometry().clone();
     let pt = PlanTensors::new(&p, &dev, DType::F64);
     let merged = Host::from_device(&merge(before.to_device(&dev), &pt, &geo), dim);
     let (e0, e1) = (before.kinetic(), merged.kinetic());
@@ -444,15 +443,7 @@ fn daughters_sit_on_the_fine_lattice_around_the_parent() {
         assert_eq!((p.report.splits, p.report.split_padding), (1, 1));
         let dev = cpu();
         let pt = PlanTensors::new(&p, &dev, DType::F64);
-        let out = Host::from_device(
-            &apply(
-                h.to_device(&dev),
-                &pt,
-                &Periodicity::of(region.geometry()),
-                0.1,
-            ),
-            dim,
-        );
+        let out = Host::from_device(&apply(h.to_device(&dev), &pt, region.geometry(), 0.1), dim);
         let mut corners: Vec<Vec<f64>> = (0..n)
             .filter(|&i| out.live[i] && i != 1)
             .map(|i| out.x[i * dim..(i + 1) * dim].to_vec())
@@ -519,15 +510,7 @@ fn a_merge_across_the_periodic_seam_lands_at_the_minimum_image_centre() {
     assert_eq!(p.report.merges, 1);
     let dev = cpu();
     let pt = PlanTensors::new(&p, &dev, DType::F64);
-    let out = Host::from_device(
-        &apply(
-            h.to_device(&dev),
-            &pt,
-            &Periodicity::of(region.geometry()),
-            0.02,
-        ),
-        2,
-    );
+    let out = Host::from_device(&apply(h.to_device(&dev), &pt, region.geometry(), 0.02), 2);
     let lead = p.merge_members[0] as usize;
     let c = &out.x[2 * lead..2 * lead + 2];
     let off = |a: f64| a.min(1.0 - a);
@@ -579,12 +562,7 @@ fn overflow_is_reported_and_missing_capacity_is_an_error_with_the_numbers() {
     let dev = cpu();
     let pt = PlanTensors::new(&p, &dev, DType::F64);
     let after = Host::from_device(
-        &apply(
-            before.to_device(&dev),
-            &pt,
-            &Periodicity::of(region.geometry()),
-            0.025,
-        ),
+        &apply(before.to_device(&dev), &pt, region.geometry(), 0.025),
         2,
     );
     check_identity(&before, &after, &p);
@@ -607,12 +585,7 @@ fn padding_only_plans_change_nothing() {
     let dev = cpu();
     let pt = PlanTensors::new(&p, &dev, DType::F64);
     let after = Host::from_device(
-        &apply(
-            before.to_device(&dev),
-            &pt,
-            &Periodicity::of(region.geometry()),
-            0.025,
-        ),
+        &apply(before.to_device(&dev), &pt, region.geometry(), 0.025),
         2,
     );
     assert_eq!(after, before);
@@ -622,7 +595,7 @@ fn padding_only_plans_change_nothing() {
 fn hysteresis_keeps_split_daughters_from_merging_back() {
     let (region, before, params) = band_scene(2, 0.025, 0.1, 4000, 5);
     let dev = cpu();
-    let geo = Periodicity::of(region.geometry());
+    let geo = region.geometry().clone();
     let caps = capacity(&before, 0, 400);
     let p = plan(&region, 0.0, before.view(), &params, &caps).unwrap();
     let after = Host::from_device(
@@ -684,7 +657,7 @@ fn loss_of(
     inputs: &[f64],
     base: &Host,
     plan: &PlanTensors,
-    geo: &Periodicity,
+    geo: &mrflow_graphs::PeriodicBox,
     w: &[f64],
     dev: &Device,
 ) -> f64 {
@@ -705,7 +678,7 @@ fn gradients_through_merge_and_split_match_finite_differences() {
     let caps = capacity(&before, 40, 40);
     let p = plan(&region, 0.0, before.view(), &params, &caps).unwrap();
     assert!(p.report.merges > 0 && p.report.splits > 0);
-    let geo = Periodicity::of(region.geometry());
+    let geo = region.geometry().clone();
     let n = before.m.len();
     let d = 2;
     let mut rng = ChaCha8Rng::seed_from_u64(8);
@@ -815,7 +788,7 @@ fn fields_are_mass_weighted_on_merge_and_inherited_on_split() {
         TensorData::new(field.clone(), [n, 2]),
         (&dev, DType::F64),
     ));
-    let out = apply(nodes, &pt, &Periodicity::of(region.geometry()), 0.025);
+    let out = apply(nodes, &pt, region.geometry(), 0.025);
     let f = out
         .fields
         .unwrap()
@@ -869,7 +842,7 @@ fn apply_on_wgpu_matches_the_cpu() {
     )
     .unwrap();
     assert!(p.report.merges > 0 && p.report.splits > 0);
-    let geo = Periodicity::of(region.geometry());
+    let geo = region.geometry().clone();
     let on = |dev: &Device, dtype: DType| {
         let n = before.m.len();
         let t = |v: Vec<f64>, c: usize| {

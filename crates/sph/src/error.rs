@@ -1,47 +1,18 @@
 //! Errors of the SPH solver.
 
-use std::path::PathBuf;
-
 /// Everything that can go wrong while loading a scene or running the solver.
 #[derive(Debug, thiserror::Error)]
 pub enum SphError {
-    /// A scene file could not be read.
-    #[error("cannot read scene file {path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
-    },
-    /// A scene file is not valid YAML, has an unknown key or a value of the wrong type.
-    #[error("scene {path}: key `{key}`: {message}")]
-    SceneSyntax {
-        /// The file (or `<string>`).
-        path: PathBuf,
-        /// Dotted path of the offending key (`.` for the document root).
-        key: String,
-        /// What the parser said.
-        message: String,
-    },
-    /// A scene value is well typed but impossible (a negative spacing, a box that is too small).
-    #[error("scene {path}: key `{key}` = {value}: {reason}")]
-    SceneValue {
-        /// The file (or `<string>`).
-        path: PathBuf,
-        /// Dotted path of the offending key.
-        key: String,
-        /// The value as written.
-        value: String,
-        /// Why it is impossible.
-        reason: String,
-    },
-    /// A `--set key=value` override is malformed or names no key of the scene.
-    #[error("override `{assignment}`: {reason}")]
-    Override {
-        /// The override as given.
-        assignment: String,
-        /// What is wrong with it.
-        reason: String,
+    /// A scene file cannot be read, parsed or validated (names the file, key and value).
+    #[error(transparent)]
+    Config(#[from] mrflow_io::ConfigError),
+    /// A scene was given to the solver of the other resolution mode.
+    #[error("scene `{scene}`: {reason}")]
+    Resolution {
+        /// The scene's name.
+        scene: String,
+        /// What is wrong.
+        reason: &'static str,
     },
     /// A position or velocity became NaN or infinite.
     #[error(
@@ -72,8 +43,8 @@ pub enum SphError {
         dt: f64,
         /// The bound it exceeds.
         bound: f64,
-        /// Which term of eq. (17): `acoustic`, `force` or `viscous`.
-        limiter: &'static str,
+        /// Which term of the bound is the smallest.
+        limiter: crate::physics::Limiter,
         /// What to do about it.
         hint: String,
     },
@@ -127,4 +98,12 @@ pub enum SphError {
     /// Splitting or merging failed (capacity, shapes).
     #[error(transparent)]
     Multires(#[from] mrflow_multires::MultiresError),
+    /// A checkpoint cannot be read or written.
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
 }

@@ -1,12 +1,21 @@
 //! Weakly compressible SPH on Burn tensors: the ground-truth solver of mrflow.
 //!
-//! Implements the scheme of the seed report's appendix F (REFERENCE.md section 1): the
-//! quintic spline kernel (eq. 8), summation density (eq. 10), the Adami-type momentum
-//! equation with inter-particle averaged pressure and viscosity (eq. 12), the Tait equation
-//! of state with background pressure (eq. 13), predictor-corrector time integration
-//! (eqs. 14-16) and the time-step bound (eq. 17). Two engines compute the same equations:
-//! [`engine::TensorEngine`] on any Burn device, [`engine::FusedEngine`] as a fused host
-//! kernel (rayon across particles).
+//! Implements the scheme of Bohaju et al. 2023 (appendix F; `docs/equations.md`): the
+//! quintic spline kernel (eq. 8, Morris et al. 1997), summation density (eq. 10), the
+//! Adami-type momentum equation with inter-particle averaged pressure and viscosity
+//! (eq. 12), the Tait equation of state with background pressure (eq. 13),
+//! predictor-corrector time integration (eqs. 14-16) and the time-step bound (eq. 17);
+//! optionally the transport velocity of Adami, Hu & Adams (2013). Dual resolution follows
+//! Hu et al. (2017): a smoothing length and mass per particle, eq. (11) density, and
+//! splitting and merging with the `mrflow-multires` kit.
+//!
+//! The pieces: [`scene`] (what to simulate), [`physics`] (EOS, body force, time-step
+//! bound), [`forces`] (the host force loop with one pair rule per resolution mode),
+//! [`integrator`] (the predictor-corrector, once for host vectors and tensors),
+//! [`engine`] (the fused host engine and the tensor engine of single resolution), and the
+//! two drivers behind one [`Solver`] trait: [`Simulation`] and [`DualSimulation`].
+//! [`checkpoint`] writes and reads the restart file of either. Depends on
+//! `mrflow-graphs` (geometry, body force, neighbour search) and `mrflow-multires`.
 //!
 //! ```
 //! use mrflow_sph::{Scene, Simulation};
@@ -36,27 +45,37 @@
 
 /// Analytic solutions: reverse Poiseuille series, Taylor-Green decay.
 pub mod analytic;
+/// The restart file of both solvers.
+pub mod checkpoint;
 /// Dual-resolution SPH with splitting and merging.
 pub mod dual;
-/// Force evaluation and integration engines (tensor and fused).
+/// The single-resolution engines (fused host loop and tensor operations).
 pub mod engine;
 /// Error type.
 pub mod error;
+/// The host force loop and the pair rules of single and dual resolution.
+pub mod forces;
+/// The predictor-corrector time integration.
+pub mod integrator;
 /// Smoothing kernels.
 pub mod kernel;
-/// Host-side particle sets and initial lattices.
+/// Host-side particle sets, initial lattices, jitter and initial velocity.
 pub mod particles;
 /// Equation of state, body force, time-step bound.
 pub mod physics;
 /// Scene files.
 pub mod scene;
-/// The simulation driver.
+/// The single-resolution driver.
 pub mod simulation;
+/// One interface for both drivers: frames, snapshots, start and restore.
+pub mod solver;
 /// Verlet neighbour list.
 pub mod verlet;
 
+pub use dual::DualSimulation;
 pub use error::SphError;
 pub use particles::Particles;
-pub use physics::{Physics, TaitEos, TimeStepBound};
+pub use physics::{Limiter, Physics, TaitEos, TimeStepBound};
 pub use scene::{EngineKind, Precision, Scene};
 pub use simulation::Simulation;
+pub use solver::{Frame, Snapshot, Solver, restore, start};

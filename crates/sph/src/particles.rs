@@ -5,6 +5,65 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::scene::{InitialVelocity, Scene};
 
+/// Displaces every particle of a lattice by a uniform random offset in
+/// `[-a, a] spacing(i)` per axis, `a = scene.position_noise`, seeded by `scene.seed`
+/// (particle by particle, axis by axis), and wraps the result into the periodic box.
+/// Both solvers start from it: `spacing(i)` is `dx`, or `2 dx` for coarse particles.
+pub fn jitter(scene: &Scene, positions: &mut [f64], spacing: impl Fn(usize) -> f64) {
+    if scene.position_noise <= 0.0 {
+        return;
+    }
+    let dim = scene.dim();
+    let Ok(geometry) = scene.geometry() else {
+        return;
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(scene.seed);
+    for (i, x) in positions.chunks_exact_mut(dim).enumerate() {
+        let a = scene.position_noise * spacing(i);
+        for c in x.iter_mut() {
+            *c += rng.random_range(-a..=a);
+        }
+        geometry.wrap(x);
+    }
+}
+
+/// Sets the scene's initial velocity field (zero when it has none) and, where the field
+/// comes with a pressure, the matching compression of the lattice. Both solvers start
+/// from it.
+///
+/// The Taylor-Green vortex's pressure `p = -rho0 U^2/4 (cos 4 pi x + cos 4 pi y)` is set
+/// by compressing the lattice: with summation density the pressure is a function of the
+/// positions, and `rho/rho0 - 1 = p/(rho0 c0^2) = -div xi` for the displacement
+/// `xi_k = L_k U^2/(16 pi c0^2) sin(4 pi x_k/L_k)`. Without it the run starts out of
+/// equilibrium and sheds the difference as sound.
+pub fn initial_velocity(scene: &Scene, positions: &mut [f64], velocities: &mut [f64]) {
+    velocities.fill(0.0);
+    let Some(InitialVelocity::TaylorGreen { amplitude }) = &scene.initial_velocity else {
+        return;
+    };
+    let dim = scene.dim();
+    let c0 = scene.fluid.sound_speed;
+    let eps = amplitude * amplitude / (4.0 * c0 * c0);
+    let tau = 2.0 * std::f64::consts::PI;
+    for (x, v) in positions
+        .chunks_exact_mut(dim)
+        .zip(velocities.chunks_exact_mut(dim))
+    {
+        for (k, xk) in x.iter_mut().enumerate().take(2) {
+            let l = scene.box_size[k];
+            *xk += l * eps / (2.0 * tau) * (2.0 * tau * *xk / l).sin();
+        }
+        let u = crate::analytic::taylor_green_velocity(
+            x[0] / scene.box_size[0],
+            x[1] / scene.box_size[1],
+            0.0,
+            *amplitude,
+            0.0,
+        );
+        v[..2].copy_from_slice(&u);
+    }
+}
+
 /// Positions, velocities and masses of `n` particles in `dim` dimensions, row-major
 /// (`positions[i * dim + k]` is coordinate `k` of particle `i`).
 #[derive(Clone, Debug, PartialEq)]
@@ -41,47 +100,9 @@ impl Particles {
                 index[k] = 0;
             }
         }
-        if scene.position_noise > 0.0 {
-            let mut rng = ChaCha8Rng::seed_from_u64(scene.seed);
-            let a = scene.position_noise * scene.dx;
-            for (k, x) in positions.iter_mut().enumerate() {
-                let axis = k % dim;
-                *x += rng.random_range(-a..=a);
-                if scene.periodic[axis] {
-                    *x = x.rem_euclid(scene.box_size[axis]);
-                }
-            }
-        }
+        jitter(scene, &mut positions, |_| scene.dx);
         let mut velocities = vec![0.0; n * dim];
-        if let Some(InitialVelocity::TaylorGreen { amplitude }) = &scene.initial_velocity {
-            // The vortex's pressure p = -rho0 U^2/4 (cos 4 pi x + cos 4 pi y) is set by
-            // compressing the lattice: with summation density the pressure is a function
-            // of the positions, and rho/rho0 - 1 = p/(rho0 c0^2) = -div xi for the
-            // displacement xi_k = L_k U^2/(16 pi c0^2) sin(4 pi x_k/L_k). Without it the
-            // run starts out of equilibrium and sheds the difference as sound.
-            let c0 = scene.fluid.sound_speed;
-            let eps = amplitude * amplitude / (4.0 * c0 * c0);
-            for i in 0..n {
-                for k in 0..2 {
-                    let l = scene.box_size[k];
-                    let x = positions[i * dim + k];
-                    positions[i * dim + k] += l * eps / (4.0 * std::f64::consts::PI)
-                        * (4.0 * std::f64::consts::PI * x / l).sin();
-                }
-            }
-            for i in 0..n {
-                let (x, y) = (positions[i * dim], positions[i * dim + 1]);
-                let v = crate::analytic::taylor_green_velocity(
-                    x / scene.box_size[0],
-                    y / scene.box_size[1],
-                    0.0,
-                    *amplitude,
-                    0.0,
-                );
-                velocities[i * dim] = v[0];
-                velocities[i * dim + 1] = v[1];
-            }
-        }
+        initial_velocity(scene, &mut positions, &mut velocities);
         let mass = vec![scene.fluid.density * scene.dx.powi(dim as i32); n];
         Self {
             dim,

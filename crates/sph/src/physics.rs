@@ -1,11 +1,13 @@
-//! The weakly compressible model: equation of state, body force, time-step bound.
-//!
-//! Seed eqs. (13) and (17); REFERENCE.md section 1.
+//! The weakly compressible model: equation of state, body force, time-step bound
+//! (Bohaju et al. 2023, eqs. 13 and 17; `docs/equations.md`).
 
+use mrflow_graphs::{BodyForce, PeriodicBox, Real};
+
+use crate::SphError;
 use crate::kernel::QuinticKernel;
-use crate::scene::{BodyForce, Scene};
+use crate::scene::Scene;
 
-/// Tait equation of state, seed eq. (13): `p = p0 [(rho/rho0)^gamma - 1] + chi`.
+/// Tait equation of state, eq. (13): `p = p0 [(rho/rho0)^gamma - 1] + chi`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TaitEos {
     /// Reference density `rho0`.
@@ -47,10 +49,8 @@ pub struct Physics {
     pub sound_speed: f64,
     /// Body force, if any.
     pub body_force: Option<BodyForce>,
-    /// Box edge lengths.
-    pub box_size: Vec<f64>,
-    /// Periodic axes.
-    pub periodic: Vec<bool>,
+    /// The box `[0, L)` and its periodic axes.
+    pub geometry: PeriodicBox,
     /// The transport-velocity shift, if the scene asks for it.
     pub transport: Option<Transport>,
 }
@@ -67,9 +67,12 @@ pub struct Transport {
 
 impl Physics {
     /// The physics of a (validated) scene.
-    pub fn from_scene(scene: &Scene) -> Self {
+    ///
+    /// # Errors
+    /// When the scene's box is invalid (a validated scene's never is).
+    pub fn from_scene(scene: &Scene) -> Result<Self, SphError> {
         let f = &scene.fluid;
-        Self {
+        Ok(Self {
             dim: scene.dim(),
             kernel: QuinticKernel::new(scene.dim(), scene.h()),
             eos: TaitEos {
@@ -81,31 +84,22 @@ impl Physics {
             viscosity: f.viscosity,
             sound_speed: f.sound_speed,
             body_force: scene.body_force.clone(),
-            box_size: scene.box_size.clone(),
-            periodic: scene.periodic.clone(),
+            geometry: scene.geometry()?,
             transport: scene.transport_velocity.as_ref().map(|tv| Transport {
                 pressure: tv
                     .background_pressure
                     .unwrap_or(f.density * f.sound_speed * f.sound_speed),
                 tau: tv.time_scale * scene.h() / f.sound_speed,
             }),
-        }
+        })
     }
 
     /// Body-force acceleration at position `x`, written into `out` (zero when none acts).
     #[inline]
-    pub fn body_force_at(&self, x: &[f64], out: &mut [f64]) {
-        out.iter_mut().for_each(|o| *o = 0.0);
+    pub fn body_force_at<T: Real>(&self, x: &[T], out: &mut [T]) {
         match &self.body_force {
-            None => {}
-            Some(BodyForce::Constant { acceleration }) => out.copy_from_slice(acceleration),
-            Some(BodyForce::ReversePoiseuille { magnitude }) => {
-                out[0] = if x[1] < 0.5 * self.box_size[1] {
-                    *magnitude
-                } else {
-                    -*magnitude
-                };
-            }
+            None => out.fill(T::zero()),
+            Some(f) => f.at(x, &self.geometry, out),
         }
     }
 
@@ -137,7 +131,7 @@ impl Physics {
     }
 }
 
-/// The three terms of seed eq. (17) (with the dimensionally correct `sqrt(h/|a|)`, and the
+/// The three terms of eq. (17) (with the dimensionally correct `sqrt(h/|a|)`, and the
 /// acoustic term using `c0 + max|v|` as JAX-SPH does).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TimeStepBound {
@@ -149,15 +143,37 @@ pub struct TimeStepBound {
     pub viscous: f64,
 }
 
+/// The term of eq. (17) that limits the time step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Limiter {
+    /// `0.25 h / (c0 + max|v|)`.
+    Acoustic,
+    /// `0.25 sqrt(h / max|a|)`.
+    Force,
+    /// `0.125 h^2 / nu`.
+    Viscous,
+}
+
+impl std::fmt::Display for Limiter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Acoustic => "acoustic (0.25 h/(c0+|v|max))",
+            Self::Force => "force (0.25 sqrt(h/|a|max))",
+            Self::Viscous => "viscous (0.125 h^2/nu)",
+        })
+    }
+}
+
 impl TimeStepBound {
-    /// The smallest of the three terms and its name.
-    pub fn min(&self) -> (f64, &'static str) {
-        let mut best = (self.acoustic, "acoustic (0.25 h/(c0+|v|max))");
+    /// The smallest of the three terms and which one it is (the first of equals, in the
+    /// order acoustic, force, viscous).
+    pub fn min(&self) -> (f64, Limiter) {
+        let mut best = (self.acoustic, Limiter::Acoustic);
         if self.force < best.0 {
-            best = (self.force, "force (0.25 sqrt(h/|a|max))");
+            best = (self.force, Limiter::Force);
         }
         if self.viscous < best.0 {
-            best = (self.viscous, "viscous (0.125 h^2/nu)");
+            best = (self.viscous, Limiter::Viscous);
         }
         best
     }
@@ -202,14 +218,14 @@ mod tests {
 
     #[test]
     fn eos_reference_values() {
-        let p = Physics::from_scene(&rpf());
+        let p = Physics::from_scene(&rpf()).unwrap();
         assert_eq!(p.eos.p0, 100.0);
         assert_eq!(p.eos.pressure(1.0), 5.0);
         assert!((p.eos.pressure(1.01) - 6.0).abs() < 1e-12);
         // gamma = 7: p0 = rho0 c0^2/7, and the sound speed at rho0 is c0
         let mut s = rpf();
         s.fluid.gamma = 7.0;
-        let p = Physics::from_scene(&s);
+        let p = Physics::from_scene(&s).unwrap();
         let eps = 1e-7;
         let c2 = (p.eos.pressure(1.0 + eps) - p.eos.pressure(1.0 - eps)) / (2.0 * eps);
         assert!((c2 - 100.0).abs() < 1e-5, "{c2}");
@@ -217,20 +233,34 @@ mod tests {
 
     #[test]
     fn rpf_time_step_bound_matches_jax_sph() {
-        // REFERENCE.md: their CFL bound gives 5.7e-4 for RPF at dx = 0.025 (|v|max = 1).
-        let p = Physics::from_scene(&rpf());
+        // JAX-SPH's CFL bound gives 5.7e-4 for RPF at dx = 0.025 (|v|max = 1), docs/equations.md
+        let p = Physics::from_scene(&rpf()).unwrap();
         let b = p.time_step_bound(1.0, 0.0);
         assert!((b.acoustic - 5.68e-4).abs() < 1e-6, "{b:?}");
         assert!((b.viscous - 7.8125e-4).abs() < 1e-9);
-        assert_eq!(b.min().0, b.acoustic);
+        assert_eq!(b.min(), (b.acoustic, Limiter::Acoustic));
+        let mut thick = rpf();
+        thick.fluid.viscosity = 10.0;
+        let viscous = Physics::from_scene(&thick)
+            .unwrap()
+            .time_step_bound(1.0, 0.0);
+        assert_eq!(viscous.min(), (viscous.viscous, Limiter::Viscous));
+        let force = p.time_step_bound(0.0, 1e6);
+        assert_eq!(force.min(), (force.force, Limiter::Force));
     }
 
     #[test]
-    fn reverse_poiseuille_force_flips_at_mid_height() {
-        let p = Physics::from_scene(&rpf());
+    fn reverse_poiseuille_force_flips_above_mid_height() {
+        let p = Physics::from_scene(&rpf()).unwrap();
         let mut f = [0.0; 2];
         p.body_force_at(&[0.3, 0.99], &mut f);
         assert_eq!(f, [1.0, 0.0]);
+        p.body_force_at(&[0.3, 1.0], &mut f);
+        assert_eq!(
+            f,
+            [1.0, 0.0],
+            "y = 1 belongs to the lower half (JAX-SPH's convention)"
+        );
         p.body_force_at(&[0.3, 1.01], &mut f);
         assert_eq!(f, [-1.0, 0.0]);
     }

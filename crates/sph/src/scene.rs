@@ -5,12 +5,14 @@
 //! output stride. Unknown keys, wrong types and impossible values are errors that name
 //! the file, the key and the value.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+use mrflow_graphs::BodyForce;
+use mrflow_io::{Invalid, Validate};
 use serde::{Deserialize, Serialize};
-use serde_yaml_ng::Value;
 
 use crate::SphError;
+use crate::kernel::quintic::SUPPORT;
 
 /// A complete scene (see `configs/scenes/*.yaml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -32,7 +34,7 @@ pub struct Scene {
     pub h_factor: f64,
     /// Fluid properties.
     pub fluid: Fluid,
-    /// Body force per unit mass; absent when none acts.
+    /// Body force per unit mass (see [`BodyForce`]); absent when none acts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub body_force: Option<BodyForce>,
     /// Initial velocity field; absent means the fluid starts at rest.
@@ -43,7 +45,7 @@ pub struct Scene {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub multi_resolution: Option<MultiResolution>,
     /// Transport-velocity correction (Adami et al. 2013); absent means particles move
-    /// with the fluid velocity, as in the seed's scheme.
+    /// with the fluid velocity, as in the scheme of Bohaju et al. 2023 (appendix F).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub transport_velocity: Option<TransportVelocity>,
     /// Simulated duration (time units).
@@ -83,9 +85,9 @@ fn default_skin() -> f64 {
     0.3
 }
 
-/// Dual resolution (REFERENCE.md section 3): fine particles of spacing `dx` inside
+/// Dual resolution (Hu et al. 2017, CMAME 324:278; `docs/equations.md`, dual resolution): fine particles of spacing `dx` inside
 /// `fine_region`, coarse ones of spacing `2 dx` elsewhere, smoothing length and mass per
-/// particle, pairwise `h_ij = (h_i + h_j)/2`, density by seed eq. (11). Coarse particles
+/// particle, pairwise `h_ij = (h_i + h_j)/2`, density by eq. (11) of Bohaju et al. 2023. Coarse particles
 /// that enter the fine region split into `2^dim` fine ones; fine particles that enter the
 /// coarse region merge in groups of `2^dim`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -175,23 +177,6 @@ fn default_gamma() -> f64 {
     1.0
 }
 
-/// A body force per unit mass.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum BodyForce {
-    /// The same acceleration everywhere, one component per axis.
-    Constant {
-        /// Acceleration vector.
-        acceleration: Vec<f64>,
-    },
-    /// Reverse Poiseuille forcing: `f_x = +magnitude` where `y` lies below the box's
-    /// mid-height and `-magnitude` above it, `f_y = 0`.
-    ReversePoiseuille {
-        /// Magnitude `g` of the force (length / time^2).
-        magnitude: f64,
-    },
-}
-
 /// An initial velocity field.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -228,6 +213,14 @@ pub enum Precision {
 }
 
 impl Precision {
+    /// The Burn dtype.
+    pub fn dtype(self) -> burn::tensor::DType {
+        match self {
+            Precision::F32 => burn::tensor::DType::F32,
+            Precision::F64 => burn::tensor::DType::F64,
+        }
+    }
+
     /// `"f32"` or `"f64"`.
     pub fn name(self) -> &'static str {
         match self {
@@ -250,32 +243,33 @@ pub enum EngineKind {
 
 impl Scene {
     /// Reads a scene file and applies `key=value` overrides (dotted keys, YAML values).
+    ///
+    /// # Errors
+    /// [`SphError::Config`] naming the file, the key and the value.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Self, SphError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SphError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_yaml(&text, path, overrides)
+        Ok(mrflow_io::load(path, overrides)?)
     }
 
     /// Parses a scene from YAML text; `source` names it in error messages.
+    ///
+    /// # Errors
+    /// [`SphError::Config`] naming the source, the key and the value.
     pub fn from_yaml(text: &str, source: &Path, overrides: &[String]) -> Result<Self, SphError> {
-        let syntax = |key: String, message: String| SphError::SceneSyntax {
-            path: source.to_path_buf(),
-            key,
-            message,
-        };
-        let mut doc: Value =
-            serde_yaml_ng::from_str(text).map_err(|e| syntax(".".into(), e.to_string()))?;
-        for assignment in overrides {
-            apply_override(&mut doc, assignment)?;
-        }
-        let scene: Scene = serde_path_to_error::deserialize(doc).map_err(|e| {
-            let key = e.path().to_string();
-            syntax(key, e.into_inner().to_string())
-        })?;
-        scene.validate(source)?;
-        Ok(scene)
+        Ok(mrflow_io::parse(
+            text,
+            source,
+            mrflow_io::Format::Yaml,
+            overrides,
+        )?)
+    }
+
+    /// Checks a scene changed in code (named `source` in errors), as [`Scene::load`]
+    /// checks one read from a file.
+    ///
+    /// # Errors
+    /// [`SphError::Config`] naming `source`, the key and the value.
+    pub fn revalidate(&self, source: &Path) -> Result<(), SphError> {
+        Ok(self.validate().map_err(|e| e.in_file(source))?)
     }
 
     /// Spatial dimension (2 or 3).
@@ -295,7 +289,9 @@ impl Scene {
 
     /// Connectivity radius written into dataset metadata.
     pub fn connectivity_radius(&self) -> f64 {
-        self.output.connectivity_radius.unwrap_or(1.45 * self.dx)
+        self.output
+            .connectivity_radius
+            .unwrap_or(DEFAULT_CONNECTIVITY_RADIUS * self.dx)
     }
 
     /// Number of lattice cells per axis, `L_k / dx` rounded.
@@ -306,316 +302,223 @@ impl Scene {
             .collect()
     }
 
-    /// Checks every value for physical and numerical sense.
-    pub fn validate(&self, source: &Path) -> Result<(), SphError> {
-        let bad = |key: &str, value: String, reason: String| SphError::SceneValue {
-            path: source.to_path_buf(),
-            key: key.to_string(),
-            value,
-            reason,
-        };
-        let positive = |key: &str, v: f64| -> Result<(), SphError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(
-                    key,
-                    v.to_string(),
-                    "must be a finite number > 0".into(),
-                ))
-            }
-        };
+    /// The box `[0, L)` with the scene's periodic axes.
+    ///
+    /// # Errors
+    /// When the box lengths or flags are invalid (a validated scene's never are).
+    pub fn geometry(&self) -> Result<mrflow_graphs::PeriodicBox, SphError> {
+        Ok(mrflow_graphs::PeriodicBox::new(
+            vec![0.0; self.dim()],
+            self.box_size.clone(),
+            self.periodic.clone(),
+        )?)
+    }
+
+    /// The box, its axes and the lattice: dimension, lengths, flags, `dx` dividing every
+    /// length, the particle count, and the kernel reach against the periodic lengths.
+    fn validate_box(&self) -> Result<(), Invalid> {
         let dim = self.dim();
-        if !(dim == 2 || dim == 3) {
-            return Err(bad(
-                "box",
-                format!("{:?}", self.box_size),
-                "needs 2 or 3 edge lengths".into(),
-            ));
-        }
+        Invalid::check(
+            dim == 2 || dim == 3,
+            "box",
+            format!("{:?}", self.box_size),
+            "needs 2 or 3 edge lengths",
+        )?;
         for (k, &l) in self.box_size.iter().enumerate() {
-            positive(&format!("box[{k}]"), l)?;
+            Invalid::positive(format!("box[{k}]"), l)?;
         }
-        if self.periodic.len() != dim {
-            return Err(bad(
-                "periodic",
-                format!("{:?}", self.periodic),
-                format!("needs one flag per axis ({dim})"),
-            ));
-        }
-        positive("dx", self.dx)?;
-        positive("h_factor", self.h_factor)?;
-        positive("fluid.density", self.fluid.density)?;
-        positive("fluid.sound_speed", self.fluid.sound_speed)?;
-        positive("fluid.gamma", self.fluid.gamma)?;
-        if let Some(mr) = &self.multi_resolution {
-            let geometry = mrflow_graphs::PeriodicBox::new(
-                vec![0.0; dim],
-                self.box_size.clone(),
-                self.periodic.clone(),
-            )
-            .map_err(|e| bad("box", format!("{:?}", self.box_size), e.to_string()))?;
-            mrflow_multires::Region::new(
-                mr.fine_region.clone(),
-                geometry,
-                "multi_resolution.fine_region",
-            )
-            .map_err(|e| bad("multi_resolution.fine_region", String::new(), e.to_string()))?;
-            for (k, &l) in self.box_size.iter().enumerate() {
-                let cells = l / (2.0 * self.dx);
-                if (cells - cells.round()).abs() > 1e-9 * cells.max(1.0) {
-                    return Err(bad(
-                        "dx",
-                        self.dx.to_string(),
-                        format!("the coarse spacing 2 dx must divide box[{k}] = {l}"),
-                    ));
-                }
-            }
-            if mr.every == 0 {
-                return Err(bad(
-                    "multi_resolution.every",
-                    "0".into(),
-                    "must be at least 1".into(),
-                ));
-            }
-            if !(mr.hysteresis.is_finite() && mr.hysteresis >= std::f64::consts::FRAC_1_SQRT_2) {
-                return Err(bad(
-                    "multi_resolution.hysteresis",
-                    mr.hysteresis.to_string(),
-                    "must be at least 1/sqrt(2) (in units of dx), or daughters merge at once"
-                        .into(),
-                ));
-            }
-            if !(mr.max_group_radius.is_finite() && mr.max_group_radius >= 0.75f64.sqrt()) {
-                return Err(bad(
-                    "multi_resolution.max_group_radius",
-                    mr.max_group_radius.to_string(),
-                    "must be at least sqrt(3)/2 (in units of dx), the radius of a cube of eight"
-                        .into(),
-                ));
-            }
-            if mr.capacity == Some(0) {
-                return Err(bad(
-                    "multi_resolution.capacity",
-                    "0".into(),
-                    "must be positive".into(),
-                ));
-            }
-            if mr.slots == Some(0) {
-                return Err(bad(
-                    "multi_resolution.slots",
-                    "0".into(),
-                    "must be positive".into(),
-                ));
-            }
-            if self.engine != EngineKind::Fused || self.precision != Precision::F64 {
-                return Err(bad(
-                    "multi_resolution",
-                    format!(
-                        "engine {:?}, precision {}",
-                        self.engine,
-                        self.precision.name()
-                    ),
-                    "dual resolution runs on the fused engine in f64 (for now)".into(),
-                ));
-            }
-        }
-        if let Some(tv) = &self.transport_velocity {
-            if let Some(pb) = tv.background_pressure {
-                positive("transport_velocity.background_pressure", pb)?;
-            }
-            positive("transport_velocity.time_scale", tv.time_scale)?;
-        }
-        if !(self.fluid.viscosity.is_finite() && self.fluid.viscosity >= 0.0) {
-            return Err(bad(
-                "fluid.viscosity",
-                self.fluid.viscosity.to_string(),
-                "must be finite and >= 0".into(),
-            ));
-        }
-        if !self.fluid.background_pressure.is_finite() {
-            return Err(bad(
-                "fluid.background_pressure",
-                self.fluid.background_pressure.to_string(),
-                "must be finite".into(),
-            ));
-        }
-        positive("t_end", self.t_end)?;
-        if let Some(dt) = self.dt {
-            positive("dt", dt)?;
-            if dt > self.t_end {
-                return Err(bad(
-                    "dt",
-                    dt.to_string(),
-                    format!("is longer than t_end = {}", self.t_end),
-                ));
-            }
-        }
-        if self.output.every == 0 {
-            return Err(bad("output.every", "0".into(), "must be >= 1 step".into()));
-        }
-        if let Some(r) = self.output.connectivity_radius {
-            positive("output.connectivity_radius", r)?;
-        }
-        if !(self.position_noise.is_finite() && (0.0..0.5).contains(&self.position_noise)) {
-            return Err(bad(
-                "position_noise",
-                self.position_noise.to_string(),
-                "must be in [0, 0.5) (units of dx)".into(),
-            ));
-        }
-        if !(self.neighbor_skin.is_finite() && self.neighbor_skin >= 0.0) {
-            return Err(bad(
-                "neighbor_skin",
-                self.neighbor_skin.to_string(),
-                "must be finite and >= 0".into(),
-            ));
-        }
+        Invalid::check(
+            self.periodic.len() == dim,
+            "periodic",
+            format!("{:?}", self.periodic),
+            format!("needs one flag per axis ({dim})"),
+        )?;
+        Invalid::positive("dx", self.dx)?;
+        Invalid::positive("h_factor", self.h_factor)?;
+        Invalid::non_negative("neighbor_skin", self.neighbor_skin)?;
+        // coarse particles of a dual-resolution scene have twice the smoothing length
+        let h_max = if self.multi_resolution.is_some() {
+            2.0 * self.h()
+        } else {
+            self.h()
+        };
+        let reach = SUPPORT * h_max + self.neighbor_skin * self.h();
         for (k, &l) in self.box_size.iter().enumerate() {
             let n = l / self.dx;
-            if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
-                return Err(bad(
-                    "dx",
-                    self.dx.to_string(),
-                    format!("box[{k}] = {l} is not a whole number of spacings ({n})"),
-                ));
-            }
-            if n.round() < 1.0 {
-                return Err(bad(
-                    "dx",
-                    self.dx.to_string(),
-                    format!("is larger than box[{k}] = {l}"),
-                ));
-            }
-            // coarse particles of a dual-resolution scene have twice the smoothing length
-            let h_max = if self.multi_resolution.is_some() {
-                2.0 * self.h()
-            } else {
-                self.h()
-            };
-            let reach = crate::kernel::quintic::SUPPORT * h_max + self.neighbor_skin * self.h();
-            if self.periodic[k] && 2.0 * reach > l {
-                return Err(bad(
-                    "dx",
-                    self.dx.to_string(),
-                    format!(
-                        "the kernel reach {reach} (3h + skin, h of the coarsest particles) \
-                         exceeds half of the periodic box[{k}] = {l}: use a smaller dx or a \
-                         larger box"
-                    ),
-                ));
-            }
+            Invalid::check(
+                (n - n.round()).abs() <= 1e-6 * n.max(1.0),
+                "dx",
+                self.dx,
+                format!("box[{k}] = {l} is not a whole number of spacings ({n})"),
+            )?;
+            Invalid::check(
+                n.round() >= 1.0,
+                "dx",
+                self.dx,
+                format!("is larger than box[{k}] = {l}"),
+            )?;
+            Invalid::check(
+                !(self.periodic[k] && 2.0 * reach > l),
+                "dx",
+                self.dx,
+                format!(
+                    "the kernel reach {reach} (3h + skin, h of the coarsest particles) \
+                     exceeds half of the periodic box[{k}] = {l}: use a smaller dx or a \
+                     larger box"
+                ),
+            )?;
         }
         let count: f64 = self
             .box_size
             .iter()
             .map(|l| (l / self.dx).round())
             .product();
-        if count > u32::MAX as f64 {
-            return Err(bad(
-                "dx",
-                self.dx.to_string(),
-                format!(
-                    "the box needs {count:.3e} particles; at most {} are supported",
-                    u32::MAX
-                ),
-            ));
-        }
-        match &self.body_force {
-            Some(BodyForce::Constant { acceleration }) => {
-                if acceleration.len() != dim {
-                    return Err(bad(
-                        "body_force.acceleration",
-                        format!("{acceleration:?}"),
-                        format!("needs {dim} components"),
-                    ));
-                }
-                if acceleration.iter().any(|a| !a.is_finite()) {
-                    return Err(bad(
-                        "body_force.acceleration",
-                        format!("{acceleration:?}"),
-                        "must be finite".into(),
-                    ));
-                }
-            }
-            Some(BodyForce::ReversePoiseuille { magnitude }) if !magnitude.is_finite() => {
-                return Err(bad(
-                    "body_force.magnitude",
-                    magnitude.to_string(),
-                    "must be finite".into(),
-                ));
-            }
-            Some(BodyForce::ReversePoiseuille { .. }) | None => {}
+        Invalid::check(
+            count <= u32::MAX as f64,
+            "dx",
+            self.dx,
+            format!(
+                "the box needs {count:.3e} particles; at most {} are supported",
+                u32::MAX
+            ),
+        )
+    }
+
+    /// The fluid, the initial lattice noise, the forces and the initial velocity.
+    fn validate_physics(&self) -> Result<(), Invalid> {
+        let f = &self.fluid;
+        Invalid::positive("fluid.density", f.density)?;
+        Invalid::positive("fluid.sound_speed", f.sound_speed)?;
+        Invalid::positive("fluid.gamma", f.gamma)?;
+        Invalid::non_negative("fluid.viscosity", f.viscosity)?;
+        Invalid::finite("fluid.background_pressure", f.background_pressure)?;
+        Invalid::check(
+            self.position_noise.is_finite() && (0.0..0.5).contains(&self.position_noise),
+            "position_noise",
+            self.position_noise,
+            "must be in [0, 0.5) (units of dx)",
+        )?;
+        if let Some(force) = &self.body_force {
+            force
+                .validate(self.dim())
+                .map_err(|e| e.within("body_force"))?;
         }
         if let Some(InitialVelocity::TaylorGreen { amplitude }) = &self.initial_velocity {
-            if !amplitude.is_finite() {
-                return Err(bad(
-                    "initial_velocity.amplitude",
-                    amplitude.to_string(),
-                    "must be finite".into(),
-                ));
+            Invalid::finite("initial_velocity.amplitude", *amplitude)?;
+            Invalid::check(
+                self.dim() == 2,
+                "initial_velocity.kind",
+                "taylor_green",
+                "is a 2D field; the box is 3D",
+            )?;
+        }
+        if let Some(tv) = &self.transport_velocity {
+            if let Some(pb) = tv.background_pressure {
+                Invalid::positive("transport_velocity.background_pressure", pb)?;
             }
-            if dim != 2 {
-                return Err(bad(
-                    "initial_velocity.kind",
-                    "taylor_green".into(),
-                    "is a 2D field; the box is 3D".into(),
-                ));
-            }
+            Invalid::positive("transport_velocity.time_scale", tv.time_scale)?;
+        }
+        Ok(())
+    }
+
+    /// Duration, time step and output stride.
+    fn validate_time(&self) -> Result<(), Invalid> {
+        Invalid::positive("t_end", self.t_end)?;
+        if let Some(dt) = self.dt {
+            Invalid::positive("dt", dt)?;
+            Invalid::check(
+                dt <= self.t_end,
+                "dt",
+                dt,
+                format!("is longer than t_end = {}", self.t_end),
+            )?;
+        }
+        Invalid::check(
+            self.output.every >= 1,
+            "output.every",
+            0,
+            "must be >= 1 step",
+        )?;
+        if let Some(r) = self.output.connectivity_radius {
+            Invalid::positive("output.connectivity_radius", r)?;
         }
         Ok(())
     }
 }
 
-/// Sets `a.b.c = value` in a YAML document; the value is parsed as YAML (`2`, `f32`,
-/// `[1.0, 2.0]`). Creates missing intermediate mappings, so a typo still fails when the
-/// typed scene is parsed (unknown key).
-fn apply_override(doc: &mut Value, assignment: &str) -> Result<(), SphError> {
-    let err = |reason: &str| SphError::Override {
-        assignment: assignment.to_string(),
-        reason: reason.to_string(),
-    };
-    let (key, raw) = assignment
-        .split_once('=')
-        .ok_or_else(|| err("expected key=value"))?;
-    let key = key.trim();
-    if key.is_empty() || key.split('.').any(str::is_empty) {
-        return Err(err("empty key"));
-    }
-    let value: Value = serde_yaml_ng::from_str(raw.trim())
-        .map_err(|e| err(&format!("value is not valid YAML: {e}")))?;
-    let mut node = doc;
-    let parts: Vec<&str> = key.split('.').collect();
-    for (i, part) in parts.iter().enumerate() {
-        let map = match node {
-            Value::Mapping(m) => m,
-            Value::Null => {
-                *node = Value::Mapping(Default::default());
-                match node {
-                    Value::Mapping(m) => m,
-                    _ => unreachable!("just assigned a mapping"),
-                }
+impl Validate for Scene {
+    fn validate(&self) -> Result<(), Invalid> {
+        self.validate_box()?;
+        self.validate_physics()?;
+        self.validate_time()?;
+        if let Some(mr) = &self.multi_resolution {
+            for (k, &l) in self.box_size.iter().enumerate() {
+                let cells = l / (2.0 * self.dx);
+                Invalid::check(
+                    (cells - cells.round()).abs() <= 1e-9 * cells.max(1.0),
+                    "dx",
+                    self.dx,
+                    format!("the coarse spacing 2 dx must divide box[{k}] = {l}"),
+                )?;
             }
-            _ => return Err(err(&format!("`{}` is not a mapping", parts[..i].join(".")))),
-        };
-        let k = Value::String((*part).to_string());
-        if i + 1 == parts.len() {
-            map.insert(k, value);
-            return Ok(());
+            mr.validate_for(self)
+                .map_err(|e| e.within("multi_resolution"))?;
         }
-        node = map.entry(k).or_insert(Value::Null);
+        Ok(())
     }
-    Ok(())
 }
 
-/// A name for scene text that did not come from a file.
-pub fn inline_source() -> PathBuf {
-    PathBuf::from("<string>")
+impl MultiResolution {
+    /// Checks the section against its scene; keys are relative to `multi_resolution`.
+    fn validate_for(&self, scene: &Scene) -> Result<(), Invalid> {
+        // the box itself was checked before this section
+        let geometry = scene
+            .geometry()
+            .map_err(|e| Invalid::new("fine_region", "", e.to_string()))?;
+        mrflow_multires::Region::new(self.fine_region.clone(), geometry, "fine_region").map_err(
+            |e| match e {
+                mrflow_multires::MultiresError::Region { key, value, reason } => {
+                    Invalid::new(key, value, reason)
+                }
+                other => Invalid::new("fine_region", "", other.to_string()),
+            },
+        )?;
+        Invalid::check(self.every >= 1, "every", self.every, "must be at least 1")?;
+        Invalid::check(
+            self.hysteresis.is_finite() && self.hysteresis >= std::f64::consts::FRAC_1_SQRT_2,
+            "hysteresis",
+            self.hysteresis,
+            "must be at least 1/sqrt(2) (in units of dx), or daughters merge at once",
+        )?;
+        Invalid::check(
+            self.max_group_radius.is_finite() && self.max_group_radius >= 0.75f64.sqrt(),
+            "max_group_radius",
+            self.max_group_radius,
+            "must be at least sqrt(3)/2 (in units of dx), the radius of a cube of eight",
+        )?;
+        Invalid::check(self.capacity != Some(0), "capacity", 0, "must be positive")?;
+        Invalid::check(self.slots != Some(0), "slots", 0, "must be positive")?;
+        Invalid::check(
+            scene.engine == EngineKind::Fused && scene.precision == Precision::F64,
+            "",
+            format!(
+                "engine {:?}, precision {}",
+                scene.engine,
+                scene.precision.name()
+            ),
+            "dual resolution runs on the fused engine in f64 (for now)",
+        )
+    }
 }
+
+/// The connectivity radius of a dataset in units of `dx` when the scene does not set one:
+/// about LagrangeBench's RPF-2D radius (0.036 at `dx = 0.025`, i.e. `1.44 dx`).
+pub const DEFAULT_CONNECTIVITY_RADIUS: f64 = 1.45;
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mrflow_io::ConfigError;
 
     const RPF: &str = r#"
 name: rpf2d
@@ -701,7 +604,7 @@ output: { every: 100 }
             let e = parse(RPF, &[ov]).unwrap_err();
             let msg = e.to_string();
             assert!(
-                matches!(e, SphError::SceneValue { .. }) && msg.contains(key),
+                matches!(&e, SphError::Config(ConfigError::Value { key: k, .. }) if k == key),
                 "{ov}: {msg}"
             );
         }
@@ -710,13 +613,14 @@ output: { every: 100 }
     #[test]
     fn transport_velocity_defaults_to_adamis_background_pressure() {
         let s = parse(RPF, &["transport_velocity={}"]).unwrap();
-        let tv = crate::Physics::from_scene(&s).transport.unwrap();
+        let tv = crate::Physics::from_scene(&s).unwrap().transport.unwrap();
         let f = &s.fluid;
         assert_eq!(tv.pressure, f.density * f.sound_speed * f.sound_speed);
         assert!((tv.tau - 0.5 * s.h() / f.sound_speed).abs() < 1e-15);
         assert!(parse(RPF, &["transport_velocity.tau=1"]).is_err());
         assert!(
             crate::Physics::from_scene(&parse(RPF, &[]).unwrap())
+                .unwrap()
                 .transport
                 .is_none()
         );
@@ -726,14 +630,17 @@ output: { every: 100 }
     fn malformed_overrides_are_errors() {
         for ov in ["t_end", "=3", "a..b=1", "dx=[1"] {
             assert!(
-                matches!(parse(RPF, &[ov]), Err(SphError::Override { .. })),
+                matches!(
+                    parse(RPF, &[ov]),
+                    Err(SphError::Config(ConfigError::Override { .. }))
+                ),
                 "{ov}"
             );
         }
         // an override through a scalar
         assert!(matches!(
             parse(RPF, &["dx.x=1"]),
-            Err(SphError::Override { .. })
+            Err(SphError::Config(ConfigError::Override { .. }))
         ));
     }
 }

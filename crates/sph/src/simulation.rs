@@ -1,15 +1,17 @@
-//! The driver: time-step control, neighbour list upkeep and the checks that stop a run
-//! with a clear message instead of letting it blow up silently.
+//! The single-resolution driver: time-step control, neighbour-list upkeep and the checks
+//! that stop a run with a clear message instead of letting it blow up silently.
 
 use burn::tensor::Device;
-use mrflow_graphs::PeriodicBox;
+use mrflow_graphs::{Radius, SearchMethod, search};
 
 use crate::SphError;
 use crate::engine::{Engine, FusedEngine, StepStats, TensorEngine};
+use crate::forces::max_norm;
 use crate::kernel::quintic::SUPPORT;
 use crate::particles::Particles;
 use crate::physics::Physics;
 use crate::scene::{EngineKind, Precision, Scene};
+use crate::solver::{self, Counters, FINE, Frame, Snapshot, Solver, first_non_finite};
 use crate::verlet::VerletList;
 
 /// Fraction of the intended displacement (summed since the start) that may be lost to
@@ -58,14 +60,10 @@ impl Simulation {
         device: &Device,
     ) -> Result<Self, SphError> {
         if scene.multi_resolution.is_some() {
-            return Err(SphError::SceneValue {
-                path: format!("scene `{}`", scene.name).into(),
-                key: "multi_resolution".into(),
-                value: scene.name.clone(),
-                reason: "this is a dual-resolution scene: run it with \
-                         mrflow_sph::dual::DualSimulation (the sph binary cannot write \
-                         dual-resolution datasets yet)"
-                    .into(),
+            return Err(SphError::Resolution {
+                scene: scene.name.clone(),
+                reason: "a dual-resolution scene: run it with mrflow_sph::DualSimulation \
+                         (mrflow_sph::start picks the solver a scene needs)",
             });
         }
         let dim = scene.dim();
@@ -82,32 +80,23 @@ impl Simulation {
                 velocities: particles.velocities.len(),
             });
         }
-        for (quantity, v) in [
-            ("position", &particles.positions),
-            ("velocity", &particles.velocities),
-        ] {
-            if let Some(particle) = first_non_finite(v, dim) {
-                return Err(SphError::NonFinite {
-                    step,
-                    time,
-                    particle,
-                    quantity,
-                });
-            }
+        if let Some((particle, quantity)) =
+            first_non_finite(&particles.positions, &particles.velocities, dim)
+        {
+            return Err(SphError::NonFinite {
+                step,
+                time,
+                particle,
+                quantity,
+            });
         }
-        let physics = Physics::from_scene(scene);
-        let geometry = PeriodicBox::new(
-            vec![0.0; scene.dim()],
-            scene.box_size.clone(),
-            scene.periodic.clone(),
-        )?;
+        let physics = Physics::from_scene(scene)?;
         let h = physics.kernel.h;
-        let neighbors = VerletList::new(
-            &particles.positions,
-            geometry,
-            SUPPORT * h,
-            scene.neighbor_skin * h,
-        )?;
+        let skin = scene.neighbor_skin * h;
+        let neighbors =
+            VerletList::new(&particles.positions, physics.geometry.clone(), skin, || {
+                uniform_list(&particles.positions, &physics, skin)
+            })?;
         let mut engine: Box<dyn Engine> = match (scene.engine, scene.precision) {
             (EngineKind::Fused, Precision::F64) => {
                 Box::new(FusedEngine::<f64>::new(physics.clone(), &particles))
@@ -120,11 +109,7 @@ impl Simulation {
             }
         };
         let eval = engine.evaluate(&neighbors.list, neighbors.generation)?;
-        let norm = |v: &[f64]| {
-            v.chunks_exact(dim)
-                .map(|x| x.iter().map(|y| y * y).sum::<f64>().sqrt())
-                .fold(0.0, f64::max)
-        };
+        let norm = |v: &[f64]| max_norm(v, dim);
         let last = StepStats {
             max_speed: norm(&particles.velocities),
             max_accel: norm(&eval.acceleration),
@@ -149,23 +134,48 @@ impl Simulation {
 
     /// The time step of the next step: the scene's fixed `dt` after checking it against
     /// eq. (17), or the largest step eq. (17) allows, shortened to land on `t_end`.
+    ///
+    /// # Errors
+    /// [`SphError::TimeStep`] when a fixed `dt` exceeds the bound.
     pub fn next_dt(&self) -> Result<f64, SphError> {
-        choose_dt(&self.physics, &self.scene, &self.last, self.step, self.time)
+        solver::choose_dt(&self.physics, &self.scene, &self.last, self.step, self.time)
     }
 
     /// Number of steps a fixed-`dt` run takes to reach `t_end` (`None` with automatic dt).
     pub fn total_steps(&self) -> Option<u64> {
-        self.scene
-            .dt
-            .map(|dt| (self.scene.t_end / dt - 1e-9).ceil() as u64)
+        solver::total_steps(&self.scene)
     }
 
-    /// True once the run reached `t_end`.
+    /// True once the run reached `t_end` ([`solver::finished`]).
     pub fn finished(&self) -> bool {
-        match self.total_steps() {
-            Some(n) => self.step >= n,
-            None => self.time >= self.scene.t_end * (1.0 - 1e-12),
+        solver::finished(&self.scene, self.step, self.time)
+    }
+
+    /// Continues `scene` from `snap` (a [`Solver::snapshot`] of a run of the same scene).
+    ///
+    /// # Errors
+    /// When the snapshot does not fit the scene or holds a non-finite value.
+    pub fn restore(scene: &Scene, snap: &Snapshot, device: &Device) -> Result<Self, SphError> {
+        let f = &snap.frame;
+        let dim = scene.dim();
+        if f.kind.iter().any(|&k| k != FINE) || f.positions.len() != f.slots() * dim {
+            return Err(SphError::StateShape {
+                expected_dim: dim,
+                dim: f.dim(),
+                particles: f.slots(),
+                positions: f.positions.len(),
+                velocities: f.velocities.len(),
+            });
         }
+        let particles = Particles {
+            dim,
+            positions: f.positions.clone(),
+            velocities: f.velocities.clone(),
+            mass: f.mass.clone(),
+        };
+        let mut sim = Self::from_particles(scene, particles, snap.counters.step, f.time, device)?;
+        sim.last = snap.counters.last;
+        Ok(sim)
     }
 
     /// Advances one step and checks the result.
@@ -173,22 +183,23 @@ impl Simulation {
         let dt = self.next_dt()?;
         let margin =
             dt * (self.last.max_speed + self.last.max_shift + 0.5 * dt * self.last.max_accel);
-        self.neighbors.update(&self.positions, margin)?;
+        let (physics, positions) = (&self.physics, &self.positions);
+        let skin = self.neighbors.skin();
+        self.neighbors.update(positions, margin, false, || {
+            uniform_list(positions, physics, skin)
+        })?;
         let stats = self
             .engine
             .step(dt, &self.neighbors.list, self.neighbors.generation)?;
         self.step += 1;
-        self.time = match self.scene.dt {
-            Some(dt) => self.step as f64 * dt,
-            None => self.time + dt,
-        };
+        self.time = solver::next_time(&self.scene, self.step, self.time, dt);
         let positions = self.engine.positions()?;
-        if let Some(i) = first_non_finite(&positions, self.physics.dim) {
-            return Err(self.non_finite(i, "position"));
+        if let Some((i, quantity)) = first_non_finite(&positions, &[], self.physics.dim) {
+            return Err(self.non_finite(i, quantity));
         }
         if !stats.max_speed.is_finite() {
             let v = self.engine.velocities()?;
-            let i = first_non_finite(&v, self.physics.dim).unwrap_or(0);
+            let i = first_non_finite(&[], &v, self.physics.dim).map_or(0, |(i, _)| i);
             return Err(self.non_finite(i, "velocity"));
         }
         self.positions = positions;
@@ -259,54 +270,74 @@ impl Simulation {
     }
 }
 
-fn first_non_finite(v: &[f64], dim: usize) -> Option<usize> {
-    v.iter().position(|x| !x.is_finite()).map(|k| k / dim)
+/// Pairs within `3h + skin` of `positions` (the cell list).
+fn uniform_list(
+    positions: &[f64],
+    physics: &Physics,
+    skin: f64,
+) -> Result<mrflow_graphs::NeighborList, SphError> {
+    Ok(search(
+        positions,
+        Radius::Uniform(SUPPORT * physics.kernel.h + skin),
+        &physics.geometry,
+        SearchMethod::CellList,
+        false,
+    )?)
 }
 
-/// The time step of the next step: `scene.dt` after checking it against eq. (17), or the
-/// largest step eq. (17) allows, shortened to land on `t_end`.
-pub(crate) fn choose_dt(
-    physics: &Physics,
-    scene: &Scene,
-    last: &StepStats,
-    step: u64,
-    time: f64,
-) -> Result<f64, SphError> {
-    let bound = physics.time_step_bound(last.max_speed, last.max_accel);
-    let (limit, limiter) = bound.min();
-    match scene.dt {
-        Some(dt) => {
-            // 1e-9 relative slack: a dt chosen equal to the bound is accepted
-            if dt > limit * (1.0 + 1e-9) {
-                return Err(SphError::TimeStep {
-                    step,
-                    time,
-                    dt,
-                    bound: limit,
-                    limiter,
-                    hint: format!(
-                        "max |v| = {:.3e}, max |a| = {:.3e}, nu = {:.3e}; lower dt, or \
-                         omit dt to let the solver choose it",
-                        last.max_speed,
-                        last.max_accel,
-                        physics.kinematic_viscosity()
-                    ),
-                });
-            }
-            Ok(dt)
-        }
-        None => {
-            if !(limit.is_finite() && limit > 0.0) {
-                return Err(SphError::TimeStep {
-                    step,
-                    time,
-                    dt: limit,
-                    bound: limit,
-                    limiter,
-                    hint: "the bound is not a positive number".into(),
-                });
-            }
-            Ok(limit.min(scene.t_end - time).max(limit * 1e-6))
-        }
+impl Solver for Simulation {
+    fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    fn step(&self) -> u64 {
+        self.step
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn last(&self) -> StepStats {
+        self.last
+    }
+
+    fn advance(&mut self) -> Result<StepStats, SphError> {
+        Simulation::advance(self)
+    }
+
+    fn frame(&self) -> Result<Frame, SphError> {
+        let p = self.particles()?;
+        Ok(Frame {
+            time: self.time,
+            kind: vec![FINE; p.len()],
+            positions: p.positions,
+            velocities: p.velocities,
+            mass: p.mass,
+        })
+    }
+
+    fn snapshot(&self) -> Result<Snapshot, SphError> {
+        Ok(Snapshot {
+            frame: self.frame()?,
+            density: Vec::new(),
+            counters: Counters {
+                step: self.step,
+                last: self.last,
+                totals: Default::default(),
+            },
+        })
+    }
+
+    fn n_particles(&self) -> usize {
+        self.mass.len()
+    }
+
+    fn n_slots(&self) -> usize {
+        self.mass.len()
+    }
+
+    fn describe(&self) -> String {
+        self.engine.describe()
     }
 }

@@ -7,9 +7,13 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use mrflow_app::bench::{BenchCase, bench_gns, bench_multires, bench_sph};
+use mrflow_app::bench;
 use mrflow_app::device::{DeviceArg, available};
-use mrflow_sph::{EngineKind, Precision, Scene};
+use mrflow_sph::Scene;
+
+/// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Speed benchmarks.
 #[derive(Parser)]
@@ -28,7 +32,7 @@ enum What {
         /// Timed steps per repeat.
         #[arg(long, default_value_t = 200)]
         steps: u64,
-        /// Repeats (the median is reported).
+        /// Repeats (the median and range are reported).
         #[arg(long, default_value_t = 3)]
         repeats: usize,
         /// Also time the tensor engine on these devices (default: every compiled one).
@@ -37,6 +41,9 @@ enum What {
         /// Particle spacings to time (3,200 and 12,800 particles for RPF).
         #[arg(long, default_values_t = vec![0.025, 0.0125])]
         dx: Vec<f64>,
+        /// The result file.
+        #[arg(long, default_value = "results/bench_sph.json")]
+        results: PathBuf,
     },
     /// Learned simulator (GNS-10-128 by default) on 3,200 RPF particles: rollout and
     /// training step times per device, and where a forward pass spends its time.
@@ -56,6 +63,9 @@ enum What {
         /// Connectivity radius (LagrangeBench RPF-2D: 0.036; 0.044 gives about 29k edges).
         #[arg(long, default_value_t = mrflow_app::bench::RPF_BENCHMARK_RADIUS)]
         radius: f64,
+        /// The result file.
+        #[arg(long, default_value = "results/bench_gns.json")]
+        results: PathBuf,
     },
     /// Split/merge pass (host plan, device apply) against a dual-resolution solver step.
     Multires {
@@ -71,11 +81,15 @@ enum What {
         /// Device of the apply step.
         #[arg(long, value_enum, default_value = "flex")]
         device: DeviceArg,
+        /// The result file.
+        #[arg(long, default_value = "results/bench_multires.json")]
+        results: PathBuf,
     },
 }
 
 fn main() -> Result<()> {
     mrflow_app::init_logging();
+    let all = |d: Vec<DeviceArg>| if d.is_empty() { available() } else { d };
     match Args::parse().what {
         What::Sph {
             scene,
@@ -83,59 +97,12 @@ fn main() -> Result<()> {
             repeats,
             device,
             dx,
+            results,
         } => {
             let scene = Scene::load(&scene, &[])?;
-            let devices = if device.is_empty() {
-                available()
-            } else {
-                device
-            };
-            println!("| particles | engine | s/step | particle-steps/s | vs fused f64 |");
-            println!("|---|---|---|---|---|");
-            for &dx in &dx {
-                let flex = DeviceArg::Flex.device()?;
-                let mut runs = vec![
-                    (EngineKind::Fused, Precision::F64, flex.clone()),
-                    (EngineKind::Fused, Precision::F32, flex),
-                ];
-                for d in &devices {
-                    let dev = d.device()?;
-                    for p in [Precision::F64, Precision::F32] {
-                        if dev.supports_dtype(match p {
-                            Precision::F32 => burn::tensor::DType::F32,
-                            Precision::F64 => burn::tensor::DType::F64,
-                        }) {
-                            runs.push((EngineKind::Tensor, p, dev.clone()));
-                        }
-                    }
-                }
-                let mut base = None;
-                for (engine, precision, dev) in runs {
-                    let steps = if engine == EngineKind::Tensor && is_wgpu(&dev) {
-                        (steps / 10).max(5)
-                    } else {
-                        steps
-                    };
-                    let case = BenchCase {
-                        dx,
-                        engine,
-                        precision,
-                        warmup: 5,
-                        steps,
-                        repeats,
-                    };
-                    let r = bench_sph(&scene, case, &dev)?;
-                    let b = *base.get_or_insert(r.particle_steps_per_second);
-                    println!(
-                        "| {} | {} | {:.3e} | {:.3e} | {:.2} |",
-                        r.n,
-                        r.engine,
-                        r.seconds_per_step,
-                        r.particle_steps_per_second,
-                        r.particle_steps_per_second / b
-                    );
-                }
-            }
+            let rows = bench::sph::run(&scene, &dx, &all(device), steps, repeats)?;
+            print!("{}", bench::sph::markdown(&rows));
+            mrflow_app::results::write(&results, &rows)?;
         }
         What::Gns {
             device,
@@ -143,12 +110,8 @@ fn main() -> Result<()> {
             layers,
             latent,
             radius,
+            results,
         } => {
-            let devices = if device.is_empty() {
-                available()
-            } else {
-                device
-            };
             let gns = mrflow_layers::GnsConfig {
                 latent,
                 processor: mrflow_layers::WeightMode::Independent { layers },
@@ -156,74 +119,31 @@ fn main() -> Result<()> {
             };
             println!(
                 "GNS-{layers}-{latent}, 3,200 RPF particles, connectivity radius {radius}, f32; \
-                 ratios against the first device"
+                 medians of {repeats} after a warm-up (range in brackets)"
             );
-            println!(
-                "| device | nodes | edges | params | rollout ms/step (burn) | rollout ms/step (fused) | fused vs burn | graph (host) ms | features / encoder / processor / decoder ms (burn) | encoder + processor ms (fused) | train s/step | train steps/s | rollout (burn) vs first | train vs first |"
-            );
-            println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-            let mut base: Option<(f64, f64)> = None;
-            let or_dash = |v: Option<f64>, digits: usize| {
-                v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
-            };
-            for d in devices {
-                let r = bench_gns(gns, radius, &d.device()?, repeats)?;
-                let b = *base.get_or_insert((r.rollout_ms, r.train_s));
-                println!(
-                    "| {d:?} | {} | {} | {} | {:.1} | {} | {} | {:.1} | {:.1} / {:.1} / {:.1} / {:.1} | {} | {:.3} | {:.2} | {:.2} | {:.2} |",
-                    r.nodes,
-                    r.edges,
-                    r.params,
-                    r.rollout_ms,
-                    or_dash(r.fused_rollout_ms, 1),
-                    or_dash(r.fused_rollout_ms.map(|f| f / r.rollout_ms), 3),
-                    r.graph_ms,
-                    r.pieces_ms[0],
-                    r.pieces_ms[1],
-                    r.pieces_ms[2],
-                    r.pieces_ms[3],
-                    or_dash(r.fused_latents_ms, 1),
-                    r.train_s,
-                    1.0 / r.train_s,
-                    r.rollout_ms / b.0,
-                    r.train_s / b.1
-                );
+            let mut rows = Vec::new();
+            for d in all(device) {
+                rows.push(bench::bench_gns(gns, radius, &d.device()?, repeats)?);
             }
+            print!("{}", bench::gns::markdown(&rows));
+            mrflow_app::results::write(&results, &rows)?;
         }
         What::Multires {
             scene,
             dx,
             repeats,
             device,
+            results,
         } => {
             let scene = Scene::load(&scene, &[])?;
             let dev = device.device()?;
-            println!(
-                "| particles | capacity | splits | merges | ungrouped | plan (host) s | apply ({device:?}) s | solver step s | plan / step | apply / step |"
-            );
-            println!("|---|---|---|---|---|---|---|---|---|---|");
-            for &dx in &dx {
-                let r = bench_multires(&scene, dx, repeats, &dev)?;
-                println!(
-                    "| {} | {} | {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.2} |",
-                    r.n,
-                    r.capacity,
-                    r.splits,
-                    r.merges,
-                    r.ungrouped,
-                    r.plan_s,
-                    r.apply_s,
-                    r.step_s,
-                    r.plan_s / r.step_s,
-                    r.apply_s / r.step_s
-                );
-            }
+            let rows = dx
+                .iter()
+                .map(|&dx| bench::bench_multires(&scene, dx, repeats, &dev))
+                .collect::<Result<Vec<_>>>()?;
+            print!("{}", bench::multires::markdown(&rows, device.burn_name()));
+            mrflow_app::results::write(&results, &rows)?;
         }
     }
     Ok(())
-}
-
-/// wgpu may run on a software driver, which is slow: time fewer steps there.
-fn is_wgpu(dev: &burn::tensor::Device) -> bool {
-    format!("{dev:?}").contains("Wgpu")
 }

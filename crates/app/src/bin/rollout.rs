@@ -5,10 +5,26 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Parser;
 
-use mrflow_app::data::SplitName;
 use mrflow_app::device::DeviceArg;
-use mrflow_app::model::Engine;
-use mrflow_app::rollout::{RolloutOptions, rollout_run};
+use mrflow_app::learned::rollout_pictures;
+use mrflow_app::simulate::styled_bar;
+use mrflow_data::SplitName;
+use mrflow_learn::{Engine, RolloutOptions, rollout_run};
+
+/// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// How the network runs (see [`Engine`]).
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum EngineArg {
+    /// `fused` on the flex CPU device, `burn` elsewhere.
+    Auto,
+    /// Burn's tensor operations, on any device.
+    Burn,
+    /// The encoder and processor fused tile by tile on the CPU; the flex device only.
+    Fused,
+}
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum SplitArg {
@@ -45,7 +61,7 @@ struct Args {
     /// processor tile by tile on the CPU, `burn` with Burn's operations, `auto` picks `fused`
     /// on flex.
     #[arg(long, value_enum, default_value = "auto")]
-    engine: Engine,
+    engine: EngineArg,
     /// No pictures and no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -60,7 +76,12 @@ fn main() -> Result<()> {
         SplitArg::Valid => SplitName::Valid,
         SplitArg::Test => SplitName::Test,
     };
-    let report = rollout_run(&RolloutOptions {
+    let engine = match args.engine {
+        EngineArg::Auto => Engine::Auto,
+        EngineArg::Burn => Engine::Burn,
+        EngineArg::Fused => Engine::Fused,
+    };
+    let opts = RolloutOptions {
         run: &args.run,
         split,
         steps: args.steps,
@@ -68,9 +89,21 @@ fn main() -> Result<()> {
         out: &args.out,
         device: &device,
         weights: args.weights,
-        pictures: !args.quiet,
-        engine: args.engine,
+        engine,
+    };
+    let mut bar = styled_bar(false, 0, "steps");
+    let rollout = rollout_run(&opts, &mut |_, step, steps| {
+        if step == 0 {
+            bar.finish_and_clear();
+            bar = styled_bar(!args.quiet, steps as u64, "steps");
+        }
+        bar.set_position(step as u64 + 1);
     })?;
+    bar.finish_and_clear();
+    if !args.quiet {
+        rollout_pictures(&args.out, &rollout)?;
+    }
+    let report = rollout.report;
     println!(
         "{} split: MSE5 {:.3e}  MSE20 {:.3e}  MSE_all {:.3e}  Ekin MSE {:.3e}  Sinkhorn {:.3e}  \
          constant-velocity MSE20 {:.3e}  {:.1} ms/step",

@@ -9,8 +9,12 @@ use anyhow::{Context, Result};
 use clap::Parser;
 
 use mrflow_app::device::DeviceArg;
-use mrflow_app::simulate::{Outcome, RunOptions, run_dual_scene, run_scene};
+use mrflow_app::simulate::{Outcome, RunOptions, run_scene};
 use mrflow_sph::Scene;
+
+/// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Simulate an SPH scene and write its trajectory dataset and pictures.
 #[derive(Parser)]
@@ -62,11 +66,7 @@ fn main() -> Result<()> {
         flush_interval: std::time::Duration::from_secs(args.flush_every.max(1)),
         ..RunOptions::new(&args.out, &device)
     };
-    let summary = if scene.multi_resolution.is_some() {
-        run_dual_scene(&scene, &opts)?
-    } else {
-        run_scene(&scene, &opts)?
-    };
+    let summary = run_scene(&scene, &opts)?;
     tracing::info!(
         steps = summary.steps,
         frames = summary.frames,

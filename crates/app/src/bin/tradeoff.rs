@@ -2,16 +2,18 @@
 //! reverse Poiseuille flow (fine only, coarse only, two dual-resolution set-ups), as a
 //! Markdown table, JSON and two plots.
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Parser;
 
-use mrflow_app::dataset::write_atomic;
 use mrflow_app::device::DeviceArg;
 use mrflow_app::tradeoff::{TradeScenes, markdown, plot, run_tradeoff};
 use mrflow_sph::Scene;
+
+/// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Compare fine-only, coarse-only and dual-resolution RPF runs.
 #[derive(Parser)]
@@ -37,6 +39,9 @@ struct Args {
     /// Device for the split/merge apply step.
     #[arg(long, value_enum, default_value = "flex")]
     device: DeviceArg,
+    /// The result file (the figures with the command, commit and machine).
+    #[arg(long, default_value = "results/tradeoff.json")]
+    results: PathBuf,
 }
 
 fn main() -> Result<()> {
@@ -66,12 +71,13 @@ fn main() -> Result<()> {
         );
     }
     print!("{report}");
-    let json = serde_json::to_vec_pretty(&runs)?;
-    write_atomic(&args.out.join("report.md"), |w| {
-        Ok(w.write_all(report.as_bytes())?)
-    })?;
-    write_atomic(&args.out.join("tradeoff.json"), |w| Ok(w.write_all(&json)?))?;
+    mrflow_io::write_atomic_bytes(&args.out.join("report.md"), report.as_bytes())?;
+    mrflow_app::results::write(&args.results, &runs)?;
     plot(&args.out, &runs)?;
-    println!("\nplots and tradeoff.json in {}", args.out.display());
+    println!(
+        "\nplots in {}, figures in {}",
+        args.out.display(),
+        args.results.display()
+    );
     Ok(())
 }

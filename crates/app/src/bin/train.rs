@@ -9,7 +9,12 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 
 use mrflow_app::device::DeviceArg;
-use mrflow_app::train::{CONFIG_YAML, RunConfig, TrainOptions, train};
+use mrflow_app::learned::TrainProgress;
+use mrflow_learn::{RunConfig, RunDir, TrainOptions, train_gns};
+
+/// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Train a graph network simulator on a dataset.
 #[derive(Parser)]
@@ -32,6 +37,11 @@ struct Args {
     /// Stop after this many steps (resumable with --resume).
     #[arg(long)]
     max_steps: Option<u64>,
+    /// Override a key of the run configuration, e.g. --set optimizer.lr=1e-4 --set
+    /// schedule.steps=200 (not with --resume: a run keeps the configuration it started
+    /// with).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
 }
 
 fn main() -> Result<()> {
@@ -40,8 +50,11 @@ fn main() -> Result<()> {
     unsafe { args.device.make_default() };
     mrflow_app::init_logging();
     let cfg = match (&args.config, args.resume) {
-        (_, true) => RunConfig::load(&args.out.join(CONFIG_YAML))?,
-        (Some(c), false) => RunConfig::load(c)?,
+        (_, true) if !args.overrides.is_empty() => {
+            bail!("--set does not apply to --resume: a run keeps the configuration it started with")
+        }
+        (_, true) => RunDir::new(&args.out).config()?,
+        (Some(c), false) => RunConfig::load(c, &args.overrides)?,
         (None, false) => bail!("give a run configuration, or --resume to continue --out"),
     };
     let device = args.device.device()?;
@@ -49,16 +62,16 @@ fn main() -> Result<()> {
     let flag = interrupt.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
         .context("installing the Ctrl-C handler")?;
-    let summary = train(
+    let summary = train_gns(
         &cfg,
         &TrainOptions {
             run: &args.out,
             resume: args.resume,
             device: &device,
             interrupt,
-            progress: !args.quiet,
             max_steps: args.max_steps,
         },
+        &mut TrainProgress::new(!args.quiet),
     )?;
     tracing::info!(
         step = summary.step,

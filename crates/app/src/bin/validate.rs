@@ -10,6 +10,10 @@ use mrflow_app::device::DeviceArg;
 use mrflow_app::validate::{plot_rpf, plot_tgv, validate_rpf, validate_tgv};
 use mrflow_sph::Scene;
 
+/// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Validate the SPH solver against the analytic RPF and Taylor-Green solutions.
 #[derive(Parser)]
 struct Args {

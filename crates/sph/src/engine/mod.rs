@@ -1,12 +1,8 @@
-//! Force evaluation and time integration: one trait, two implementations.
-//!
-//! Both engines integrate with the predictor-corrector scheme of seed eqs. (14)-(16):
-//! `v* = v + dt/2 a(x, v)`, `x* = x + dt/2 v`; `a* = a(x*, v*)`; then
-//! `v' = v + dt a*` and `x' = x + dt (v + dt/2 a*)` (eq. 16 written out, which is the same
-//! arithmetic as `2 x(t + dt/2) - x(t)` without the cancellation). Forces are seed eq. (12)
-//! with summation density eq. (10) and the Tait EOS eq. (13). With a transport velocity
-//! (Adami et al. 2013) the positions move with `v + tau b` instead of `v`, in the
-//! predictor and in the corrector, and eq. (12) gains the divergence of `A = rho v tau b`.
+//! The single-resolution engines: one trait, two implementations of the same equations
+//! (eqs. 10, 12, 13 of Bohaju et al. 2023; with a transport velocity, Adami et al. 2013),
+//! both integrated by [`crate::integrator::predictor_corrector`]. [`FusedEngine`](crate::engine::FusedEngine) runs
+//! the host force loop of [`crate::forces`]; [`TensorEngine`](crate::engine::TensorEngine) the same arithmetic as Burn
+//! tensor operations over the edge list, on any device.
 
 pub mod fused;
 pub mod tensor;
@@ -19,7 +15,7 @@ use mrflow_graphs::NeighborList;
 use crate::SphError;
 
 /// What one step measured, for the time-step control and the sanity checks.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepStats {
     /// Largest particle speed after the step.
     pub max_speed: f64,

@@ -3,15 +3,14 @@
 //! device and could be differentiated.
 
 use burn::tensor::{DType, Device, Int, Tensor, TensorData};
-use mrflow_graphs::NeighborList;
+use mrflow_graphs::{BoxRows, NeighborList, scatter_add_rows};
 
 use super::{Engine, Evaluation, StepStats};
 use crate::SphError;
+use crate::integrator::{Rates, predictor_corrector};
 use crate::particles::Particles;
 use crate::physics::Physics;
-use crate::scene::{BodyForce, Precision};
-
-pub use mrflow_multires::tensor::{SCATTER_CHUNK, scatter_add_rows};
+use crate::scene::Precision;
 
 /// Device-resident state of the tensor engine.
 pub struct TensorEngine {
@@ -25,11 +24,8 @@ pub struct TensorEngine {
     vel: Tensor<2>,
     /// `[n, 1]`
     mass: Tensor<2>,
-    /// `[1, dim]`: box length on periodic axes, 0 on open axes.
-    period: Tensor<2>,
-    /// `[1, dim]`: box length on every axis (the divisor of the minimum image).
-    length: Tensor<2>,
-    any_periodic: bool,
+    /// The box on the device (minimum image, wrap).
+    rows: BoxRows,
     edges: Option<(u64, Tensor<1, Int>, Tensor<1, Int>)>,
 }
 
@@ -56,22 +52,11 @@ impl TensorEngine {
         let mk = |v: Vec<f64>, shape: [usize; 2]| {
             Tensor::<2>::from_data(TensorData::new(v, shape), (device, dtype))
         };
-        let period: Vec<f64> = (0..dim)
-            .map(|k| {
-                if physics.periodic[k] {
-                    physics.box_size[k]
-                } else {
-                    0.0
-                }
-            })
-            .collect();
         Ok(Self {
             pos: mk(particles.positions.clone(), [n, dim]),
             vel: mk(particles.velocities.clone(), [n, dim]),
             mass: mk(particles.mass.clone(), [n, 1]),
-            period: mk(period, [1, dim]),
-            length: mk(physics.box_size.clone(), [1, dim]),
-            any_periodic: physics.periodic.iter().any(|&p| p),
+            rows: BoxRows::new(&physics.geometry, device, dtype),
             edges: None,
             device: device.clone(),
             dtype,
@@ -95,37 +80,7 @@ impl TensorEngine {
         (s, r)
     }
 
-    /// Body-force field at positions `pos`.
-    ///
-    /// # Shapes
-    /// - `pos`: `[n, dim]`; returns `[n, dim]` or `None` when no force acts.
-    fn body_force(&self, pos: &Tensor<2>) -> Option<Tensor<2>> {
-        let [n, dim] = pos.dims();
-        let unit = |k: usize, value: f64| {
-            let mut v = vec![0.0; dim];
-            v[k] = value;
-            Tensor::<2>::from_data(TensorData::new(v, [1, dim]), (&self.device, self.dtype))
-        };
-        match &self.physics.body_force {
-            None => None,
-            Some(BodyForce::Constant { acceleration }) => Some(
-                Tensor::<2>::from_data(
-                    TensorData::new(acceleration.clone(), [1, dim]),
-                    (&self.device, self.dtype),
-                )
-                .expand([n, dim]),
-            ),
-            Some(BodyForce::ReversePoiseuille { magnitude }) => {
-                let mid = 0.5 * self.physics.box_size[1];
-                let y = pos.clone().slice([0..n, 1..2]); // [n, 1]
-                let sign = Tensor::<2>::ones([n, 1], (&self.device, self.dtype))
-                    .mask_fill(y.greater_equal_elem(mid), -1.0); // [n, 1]
-                Some(sign * unit(0, *magnitude))
-            }
-        }
-    }
-
-    /// Summation density and acceleration, seed eqs. (10), (12), (13).
+    /// Summation density and acceleration, eqs. (10), (12), (13).
     ///
     /// # Shapes
     /// - `pos`, `vel`: `[n, dim]`; `senders`, `receivers`: `[n_edge]`
@@ -143,10 +98,7 @@ impl TensorEngine {
         let eos = self.physics.eos;
         let x_i = pos.clone().select(0, receivers.clone()); // [E, dim]
         let x_j = pos.clone().select(0, senders.clone()); // [E, dim]
-        let mut d = x_i - x_j; // [E, dim], x_ij
-        if self.any_periodic {
-            d = d.clone() - (d / self.length.clone()).round() * self.period.clone();
-        }
+        let d = self.rows.minimum_image(x_i - x_j); // [E, dim], x_ij
         let r = d.clone().square().sum_dim(1).sqrt(); // [E, 1]
         let (w, dw) = k.w_and_dw_dr(r.clone()); // [E, 1]
         let m_j = self.mass.clone().select(0, senders.clone()); // [E, 1]
@@ -191,17 +143,10 @@ impl TensorEngine {
         let v_ij = v_i - v_j; // [E, dim]
         let f = coef * (v_ij.mul_scalar(self.physics.viscosity) + stress); // [E, dim]
         let mut acc = scatter_add_rows(zeros, receivers.clone(), f) / self.mass.clone(); // [n, dim]
-        if let Some(g) = self.body_force(&pos) {
-            acc = acc + g;
+        if let Some(g) = &self.physics.body_force {
+            acc = acc + g.field(&pos, &self.physics.geometry);
         }
         (acc, rho, shift)
-    }
-
-    fn wrap(&self, x: Tensor<2>) -> Tensor<2> {
-        if !self.any_periodic {
-            return x;
-        }
-        x.clone() - (x / self.length.clone()).floor() * self.period.clone()
     }
 
     fn read(&self, t: Tensor<2>) -> Result<Vec<f64>, SphError> {
@@ -215,39 +160,27 @@ impl TensorEngine {
 impl Engine for TensorEngine {
     fn step(&mut self, dt: f64, nl: &NeighborList, generation: u64) -> Result<StepStats, SphError> {
         let (s, r) = self.edges(nl, generation);
-        let (x, v) = (self.pos.clone(), self.vel.clone());
-        let (a0, _, s0) = self.accelerations(x.clone(), v.clone(), &s, &r);
-        let transported = |v: Tensor<2>, shift: &Option<Tensor<2>>| match shift {
-            Some(s) => v + s.clone(),
-            None => v,
-        };
-        let xp = x.clone() + transported(v.clone(), &s0).mul_scalar(0.5 * dt);
-        let vp = v.clone() + a0.clone().mul_scalar(0.5 * dt);
-        let (a1, _, s1) = self.accelerations(xp, vp, &s, &r);
-        let increment =
-            transported(v.clone() + a1.clone().mul_scalar(0.5 * dt), &s1).mul_scalar(dt);
-        let shift2 = match (&s0, &s1) {
-            (Some(s0), Some(s1)) => s0
-                .clone()
-                .square()
-                .sum_dim(1)
-                .max()
-                .max_pair(s1.clone().square().sum_dim(1).max()),
+        let x = self.pos.clone();
+        let step = predictor_corrector(&x, &self.vel, dt, |x, v| {
+            let (acceleration, _, shift) = self.accelerations(x.clone(), v.clone(), &s, &r);
+            Ok::<_, SphError>(Rates {
+                acceleration,
+                shift,
+            })
+        })?;
+        let max2 = |t: &Tensor<2>| t.clone().square().sum_dim(1).max(); // [1]
+        let shift2 = match (&step.predictor.shift, &step.corrector.shift) {
+            (Some(s0), Some(s1)) => max2(s0).max_pair(max2(s1)),
             _ => Tensor::<1>::zeros([1], (&self.device, self.dtype)),
         };
-        let new = x.clone() + increment.clone();
-        let lost = ((new.clone() - x) - increment.clone()).abs().sum();
-        let intended = increment.abs().sum();
-        let v_new = v + a1.clone().mul_scalar(dt);
-        let speed2 = v_new.clone().square().sum_dim(1).max(); // [1]
-        let acc2 = a0
-            .square()
-            .sum_dim(1)
-            .max()
-            .max_pair(a1.square().sum_dim(1).max());
-        let stats = Tensor::cat(vec![speed2, acc2, lost, intended, shift2], 0); // [5]
-        self.pos = self.wrap(new);
-        self.vel = v_new;
+        let lost = ((step.position.clone() - x) - step.increment.clone())
+            .abs()
+            .sum();
+        let intended = step.increment.abs().sum();
+        let acc2 = max2(&step.predictor.acceleration).max_pair(max2(&step.corrector.acceleration));
+        let stats = Tensor::cat(vec![max2(&step.velocity), acc2, lost, intended, shift2], 0); // [5]
+        self.pos = self.rows.wrap(step.position);
+        self.vel = step.velocity;
         let s = stats
             .into_data()
             .convert::<f64>()

@@ -5,13 +5,13 @@
 //! frame units (`x_t - x_{t-1}`, `x_{t+1} - 2 x_t + x_{t-1}`, minimum image along periodic
 //! axes), the units the model predicts in (Sanchez-Gonzalez et al. 2020, sec. 3).
 
-use anyhow::{Result, bail};
 use rand::Rng;
 use rayon::prelude::*;
 
 use mrflow_graphs::PeriodicBox;
 
-use super::{AxisStats, DatasetMeta, Normalisation, Split};
+use crate::dataset::{AxisStats, DatasetMeta, Normalisation, Split};
+use crate::error::DataError;
 
 /// One training sample: frames `start .. start + input_frames` of sequence `sequence` as
 /// input, frame `start + input_frames` as the target.
@@ -27,9 +27,12 @@ pub struct Window {
 ///
 /// # Errors
 /// When `input_frames < 2` (no velocity) or no sequence is long enough.
-pub fn windows(split: &Split, input_frames: usize) -> Result<Vec<Window>> {
+pub fn windows(split: &Split, input_frames: usize) -> Result<Vec<Window>, DataError> {
     if input_frames < 2 {
-        bail!("input_frames must be at least 2 (one velocity), got {input_frames}");
+        return Err(DataError::unusable(
+            "input_frames",
+            format!("must be at least 2 (one velocity), got {input_frames}"),
+        ));
     }
     let mut out = Vec::new();
     for (k, s) in split.sequences.iter().enumerate() {
@@ -44,23 +47,16 @@ pub fn windows(split: &Split, input_frames: usize) -> Result<Vec<Window>> {
             .map(|s| s.n_frames)
             .max()
             .unwrap_or(0);
-        bail!(
-            "no sequence is long enough for a window of {input_frames} input frames and a \
-             target: the longest has {longest} frames, {} are needed",
-            input_frames + 1
-        );
+        return Err(DataError::unusable(
+            "windows",
+            format!(
+                "no sequence is long enough for a window of {input_frames} input frames and \
+                 a target: the longest has {longest} frames, {} are needed",
+                input_frames + 1
+            ),
+        ));
     }
     Ok(out)
-}
-
-/// The dataset's box.
-///
-/// # Errors
-/// When the bounds do not make a valid box.
-pub fn periodic_box(meta: &DatasetMeta) -> Result<PeriodicBox> {
-    let lo = meta.bounds.iter().map(|b| b[0]).collect();
-    let hi = meta.bounds.iter().map(|b| b[1]).collect();
-    Ok(PeriodicBox::new(lo, hi, meta.periodic.clone())?)
 }
 
 /// Running mean and second moment per axis (Chan et al.'s parallel update), f64.
@@ -123,8 +119,8 @@ impl Moments {
 ///
 /// # Errors
 /// When no sequence has three frames (no acceleration) or the box is invalid.
-pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation> {
-    let bx = periodic_box(meta)?;
+pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation, DataError> {
+    let bx = meta.periodic_box()?;
     let dim = meta.dim;
     let per_frame: Vec<(Moments, Moments)> = split
         .sequences
@@ -162,7 +158,10 @@ pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation> {
         })
         .collect();
     if per_frame.is_empty() {
-        bail!("statistics need a sequence with at least 3 frames");
+        return Err(DataError::unusable(
+            "statistics",
+            "need a sequence with at least 3 frames",
+        ));
     }
     let (vel, acc) = per_frame.into_iter().fold(
         (Moments::new(dim), Moments::new(dim)),
@@ -233,7 +232,7 @@ pub fn standard_normal<R: Rng>(rng: &mut R) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::Sequence;
+    use crate::dataset::Sequence;
     use rand::SeedableRng;
 
     fn meta(periodic: bool) -> DatasetMeta {

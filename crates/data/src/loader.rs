@@ -11,28 +11,27 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
-use anyhow::{Context, Result, bail};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use mrflow_graphs::{Capacity, GraphSample, HostGraph, PeriodicBox, Radius, SearchMethod, search};
 
-use super::window::{Window, periodic_box, random_walk_noise, windows};
-use super::{DatasetMeta, LearnDataset, Split};
+use crate::dataset::{DatasetMeta, LearnDataset, Split};
+use crate::error::DataError;
+use crate::window::{Window, random_walk_noise, windows};
 
 /// Stream offset of the epoch shuffles (the noise uses streams `0..steps`).
 const SHUFFLE_STREAM: u64 = 1 << 62;
 
-/// The external force at each position, `[n, dim]`, or `None` without one.
-pub fn force_field(meta: &DatasetMeta, positions: &[f32]) -> Option<Vec<f32>> {
+/// The body force at each position, `[n, dim]`, or `None` without one
+/// ([`mrflow_graphs::BodyForce::at`], the solver's definition).
+pub fn force_field(meta: &DatasetMeta, bx: &PeriodicBox, positions: &[f32]) -> Option<Vec<f32>> {
     let f = meta.external_force.as_ref()?;
     let dim = meta.dim;
-    let lo: Vec<f64> = meta.bounds.iter().map(|b| b[0]).collect();
-    let hi: Vec<f64> = meta.bounds.iter().map(|b| b[1]).collect();
     let mut out = vec![0.0f32; positions.len()];
     for (p, o) in positions.chunks_exact(dim).zip(out.chunks_exact_mut(dim)) {
-        f.at(p, &lo, &hi, o);
+        f.at(p, bx, o);
     }
     Some(out)
 }
@@ -49,10 +48,10 @@ pub fn rollout_graph(
     n_frames: usize,
     particle_type: &[i32],
     capacity: Capacity,
-) -> Result<HostGraph> {
+) -> Result<HostGraph, DataError> {
     let n = particle_type.len();
     let current = &positions[(n_frames - 1) * n * meta.dim..];
-    let force = force_field(meta, current);
+    let force = force_field(meta, bx, current);
     let sample = GraphSample {
         positions,
         n_frames,
@@ -82,8 +81,8 @@ pub fn estimate_capacity(
     batch_size: usize,
     headroom: f64,
     max_frames: usize,
-) -> Result<Capacity> {
-    let bx = periodic_box(meta)?;
+) -> Result<Capacity, DataError> {
+    let bx = meta.periodic_box()?;
     let total: usize = split.sequences.iter().map(|s| s.n_frames).sum();
     let stride = total.div_ceil(max_frames.max(1)).max(1);
     let (mut max_edges, mut max_nodes) = (0usize, 0usize);
@@ -100,7 +99,9 @@ pub fn estimate_capacity(
                     SearchMethod::CellList,
                     false,
                 )
-                .with_context(|| format!("neighbour search in sequence {si}, frame {t}"))?;
+                .map_err(|e| {
+                    DataError::unusable(format!("sequence {si}, frame {t}"), e.to_string())
+                })?;
                 max_edges = max_edges.max(list.n_edges());
             }
             k += 1;
@@ -138,15 +139,21 @@ impl BatchSource {
         noise_std: f64,
         seed: u64,
         capacity: Capacity,
-    ) -> Result<Self> {
-        let windows = windows(&dataset.train, input_frames).context("the training split")?;
+    ) -> Result<Self, DataError> {
+        let windows = windows(&dataset.train, input_frames).map_err(|e| match e {
+            DataError::Unusable { reason, .. } => DataError::unusable("the training split", reason),
+            other => other,
+        })?;
         if batch_size == 0 || batch_size > windows.len() {
-            bail!(
-                "batch_size must be between 1 and the {} training windows, got {batch_size}",
-                windows.len()
-            );
+            return Err(DataError::unusable(
+                "batch_size",
+                format!(
+                    "must be between 1 and the {} training windows, got {batch_size}",
+                    windows.len()
+                ),
+            ));
         }
-        let bx = periodic_box(&dataset.meta)?;
+        let bx = dataset.meta.periodic_box()?;
         Ok(Self {
             dataset,
             windows,
@@ -186,13 +193,20 @@ impl BatchSource {
     ///
     /// # Errors
     /// When the batch does not fit the capacity (with the numbers).
-    pub fn batch(&self, step: u64, cache: &mut Option<(u64, Vec<usize>)>) -> Result<HostGraph> {
+    pub fn batch(
+        &self,
+        step: u64,
+        cache: &mut Option<(u64, Vec<usize>)>,
+    ) -> Result<HostGraph, DataError> {
         let per_epoch = self.batches_per_epoch();
         let epoch = step / per_epoch;
         if cache.as_ref().is_none_or(|(e, _)| *e != epoch) {
             *cache = Some((epoch, self.epoch_order(epoch)));
         }
-        let order = &cache.as_ref().map(|c| &c.1).expect("set above")[..];
+        let order: &[usize] = match cache {
+            Some((_, order)) => order,
+            None => unreachable!("the cache was filled above"),
+        };
         let first = ((step % per_epoch) as usize) * self.batch_size;
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         rng.set_stream(step);
@@ -215,7 +229,7 @@ impl BatchSource {
             for (x, z) in target.iter_mut().zip(&noise[(t - 1) * len..]) {
                 *x += z;
             }
-            let force = force_field(meta, &positions[(t - 1) * len..]);
+            let force = force_field(meta, &self.bx, &positions[(t - 1) * len..]);
             inputs.push((positions, target, force, &seq.particle_type));
         }
         let samples: Vec<GraphSample<'_>> = inputs
@@ -231,13 +245,16 @@ impl BatchSource {
             })
             .collect();
         HostGraph::build(&samples, &self.bx, meta.connectivity_radius, self.capacity)
-            .with_context(|| format!("batch {step}"))
+            .map_err(|e| DataError::unusable(format!("batch {step}"), e.to_string()))
     }
 }
 
+/// A batch and its step, or why it could not be made.
+pub type Batch = Result<(u64, HostGraph), DataError>;
+
 /// Makes batches `steps` in order on a worker thread, `prefetch` ahead.
 pub struct Loader {
-    rx: Option<Receiver<Result<(u64, HostGraph)>>>,
+    rx: Option<Receiver<Batch>>,
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
 }
@@ -245,7 +262,7 @@ pub struct Loader {
 impl Loader {
     /// Starts the worker.
     pub fn spawn(source: Arc<BatchSource>, steps: Range<u64>, prefetch: usize) -> Self {
-        let (tx, rx): (SyncSender<Result<(u64, HostGraph)>>, _) = sync_channel(prefetch.max(1));
+        let (tx, rx): (SyncSender<Batch>, _) = sync_channel(prefetch.max(1));
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         let handle = std::thread::Builder::new()
@@ -272,11 +289,12 @@ impl Loader {
     }
 
     /// The next batch, `None` when the range is done.
-    pub fn next_batch(&mut self) -> Option<Result<(u64, HostGraph)>> {
+    pub fn next_batch(&mut self) -> Option<Batch> {
         match self.rx.as_ref()?.recv() {
             Ok(b) => Some(b),
-            Err(_) if self.handle.is_none() => Some(Err(anyhow::anyhow!(
-                "the loader thread could not be started"
+            Err(_) if self.handle.is_none() => Some(Err(DataError::unusable(
+                "the loader",
+                "its thread could not be started",
             ))),
             Err(_) => None,
         }
@@ -297,7 +315,8 @@ impl Drop for Loader {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{ExternalForce, Sequence};
+    use crate::dataset::Sequence;
+    use mrflow_graphs::BodyForce;
 
     fn lattice_dataset(frames: usize) -> LearnDataset {
         // 8 x 8 particles drifting with a small shear in a periodic unit box
@@ -327,7 +346,7 @@ mod tests {
                 dt: 0.05,
                 dx: dx as f64,
                 connectivity_radius: 1.5 * dx as f64,
-                external_force: Some(ExternalForce::ReversePoiseuille { magnitude: 1.0 }),
+                external_force: Some(BodyForce::ReversePoiseuille { magnitude: 1.0 }),
                 stats: None,
             },
             train: Split {

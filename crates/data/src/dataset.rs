@@ -1,64 +1,14 @@
-//! Datasets for learning: trajectories of particle positions in memory, read from mrflow's
-//! own format or from the public LagrangeBench layout, cut into training windows.
+//! Datasets for learning: trajectories of particle positions in memory.
 //!
-//! A [`LearnDataset`](crate::data::LearnDataset) holds three [`Split`](crate::data::Split)s of [`Sequence`](crate::data::Sequence)s, each `positions [T, N, dim]`
-//! (f32, as LagrangeBench stores them) and `particle_type [N]`, plus the [`DatasetMeta`](crate::data::DatasetMeta)
+//! A [`LearnDataset`] holds three [`Split`]s of [`Sequence`]s, each `positions [T, N, dim]`
+//! (f32, as LagrangeBench stores them) and `particle_type [N]`, plus the [`DatasetMeta`]
 //! every stage needs (box, periodicity, time between frames, connectivity radius, the
-//! external force and, where the source carries them, its normalisation statistics).
+//! body force and, where the source carries them, its normalisation statistics).
 
-#[cfg(feature = "hdf5")]
-/// The LagrangeBench layout (`metadata.json`, `{train,valid,test}.h5`).
-pub mod lagrangebench;
-
-/// Batches made by a worker thread.
-pub mod loader;
-/// mrflow's own trajectory datasets as learning datasets.
-pub mod mrflow;
-/// Training windows, normalisation statistics, GNS noise.
-pub mod window;
-
+use mrflow_graphs::{BodyForce, PeriodicBox};
 use serde::{Deserialize, Serialize};
 
-/// An external body force per unit mass, as a function of position (LagrangeBench keeps it
-/// in a separate `force.py`; mrflow takes it from the scene).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum ExternalForce {
-    /// The same acceleration everywhere.
-    Constant {
-        /// One component per axis.
-        acceleration: Vec<f64>,
-    },
-    /// Reverse Poiseuille: `f_x = +magnitude` where `y` is below the box's mid-height,
-    /// `-magnitude` above it.
-    ReversePoiseuille {
-        /// Magnitude (length / time^2).
-        magnitude: f64,
-    },
-}
-
-impl ExternalForce {
-    /// The force at `position` (length `dim`) in a box with lower corner `lo` and upper
-    /// corner `hi`, written into `out`.
-    pub fn at(&self, position: &[f32], lo: &[f64], hi: &[f64], out: &mut [f32]) {
-        match self {
-            Self::Constant { acceleration } => {
-                for (o, a) in out.iter_mut().zip(acceleration) {
-                    *o = *a as f32;
-                }
-            }
-            Self::ReversePoiseuille { magnitude } => {
-                out.fill(0.0);
-                let mid = 0.5 * (lo[1] + hi[1]);
-                out[0] = if (position[1] as f64) <= mid {
-                    *magnitude as f32
-                } else {
-                    -*magnitude as f32
-                };
-            }
-        }
-    }
-}
+use crate::error::DataError;
 
 /// Per-axis mean and standard deviation of a vector quantity.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -94,10 +44,23 @@ pub struct DatasetMeta {
     pub dx: f64,
     /// Connectivity radius of the graph (length units).
     pub connectivity_radius: f64,
-    /// External force, if the scene has one.
-    pub external_force: Option<ExternalForce>,
+    /// Body force per unit mass, if the scene has one (LagrangeBench keeps it in a
+    /// separate `force.py`; mrflow datasets in their metadata).
+    pub external_force: Option<BodyForce>,
     /// Statistics the source shipped (LagrangeBench's `vel_*`/`acc_*`), if any.
     pub stats: Option<Normalisation>,
+}
+
+impl DatasetMeta {
+    /// The dataset's box.
+    ///
+    /// # Errors
+    /// When the bounds and periodic flags do not make a valid box.
+    pub fn periodic_box(&self) -> Result<PeriodicBox, DataError> {
+        let lo = self.bounds.iter().map(|b| b[0]).collect();
+        let hi = self.bounds.iter().map(|b| b[1]).collect();
+        Ok(PeriodicBox::new(lo, hi, self.periodic.clone())?)
+    }
 }
 
 /// One trajectory.

@@ -8,88 +8,22 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use mrflow_graphs::{Capacity, GraphsTuple, HostGraph, PeriodicBox};
-use mrflow_layers::featurize::{Features, Normaliser};
-use mrflow_layers::{
-    DecoderKind, FusedGns, Gns, GnsConfig, GnsOutput, fused, gaussian_nll, masked_mse,
-};
+use mrflow_data::DataError;
+use mrflow_data::loader::rollout_graph;
+use mrflow_graphs::{Capacity, GraphsError, GraphsTuple, HostGraph, PeriodicBox, Slots};
+use mrflow_layers::{FusedGns, Gns, GnsConfig, GnsOutput, fused};
 
-use crate::data::loader::rollout_graph;
-use crate::data::window::periodic_box;
-use crate::data::{DatasetMeta, Normalisation};
-use crate::dataset::write_atomic;
-
-/// Name of the model description in a run directory.
-pub const MODEL_JSON: &str = "model.json";
-/// Format tag of `model.json`.
-pub const MODEL_FORMAT: &str = "mrflow-model-v1";
-
-/// What a rollout needs besides the weights (`model.json`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelSpec {
-    /// Always [`MODEL_FORMAT`].
-    pub format: String,
-    /// The network.
-    pub gns: GnsConfig,
-    /// The input features.
-    pub features: Features,
-    /// The normalisation the network was trained with.
-    pub normaliser: Normaliser,
-    /// The training split's statistics (before combining with the noise).
-    pub stats: Normalisation,
-    /// Training noise (frame units).
-    pub noise_std: f64,
-    /// Input frames per prediction.
-    pub input_frames: usize,
-    /// The dataset's metadata (box, frame time, radius, force).
-    pub meta: DatasetMeta,
-    /// Edges per real node seen in training (sizes rollout capacities).
-    pub edges_per_node: f64,
-}
-
-impl ModelSpec {
-    /// Reads `model.json` from a run directory.
-    ///
-    /// # Errors
-    /// When the file is missing, malformed or of another format (naming it).
-    pub fn read(run: &Path) -> Result<Self> {
-        let path = run.join(MODEL_JSON);
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        let spec: Self =
-            serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-        if spec.format != MODEL_FORMAT {
-            bail!(
-                "{}: format {:?}, expected {MODEL_FORMAT:?}",
-                path.display(),
-                spec.format
-            );
-        }
-        Ok(spec)
-    }
-
-    /// Writes `model.json` atomically.
-    ///
-    /// # Errors
-    /// I/O errors, naming the file.
-    pub fn write(&self, run: &Path) -> Result<()> {
-        let path = run.join(MODEL_JSON);
-        let text = serde_json::to_string_pretty(self)?;
-        write_atomic(&path, |w| {
-            std::io::Write::write_all(w, text.as_bytes())?;
-            Ok(())
-        })
-    }
-}
+use crate::error::LearnError;
+use crate::run::RunDir;
+use crate::spec::ModelSpec;
 
 /// How a rollout evaluates the network.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Engine {
     /// `fused` on the flex CPU device, `burn` elsewhere.
     #[default]
@@ -106,12 +40,14 @@ impl Engine {
     ///
     /// # Errors
     /// `fused` on a device other than flex.
-    pub fn fused_on(self, device: &Device) -> Result<bool> {
+    pub fn fused_on(self, device: &Device) -> Result<bool, LearnError> {
         match self {
             Self::Auto => Ok(fused::supports(device)),
             Self::Burn => Ok(false),
             Self::Fused if fused::supports(device) => Ok(true),
-            Self::Fused => bail!("the fused engine runs on the flex CPU device, not on {device:?}"),
+            Self::Fused => Err(LearnError::Engine {
+                device: format!("{device:?}"),
+            }),
         }
     }
 }
@@ -119,7 +55,9 @@ impl Engine {
 /// A model with its features and normalisation.
 #[derive(Debug)]
 pub struct LearnedSimulator {
-    /// The description.
+    /// The network configuration (the run's `config.yaml`).
+    pub gns: GnsConfig,
+    /// The description (the run's `model.json`).
     pub spec: ModelSpec,
     /// The network.
     pub model: Gns,
@@ -133,16 +71,19 @@ impl LearnedSimulator {
     ///
     /// # Errors
     /// When the configuration or the box is invalid.
-    pub fn new(spec: ModelSpec, device: &Device) -> Result<Self> {
-        spec.gns.validate().context("model configuration")?;
-        let bx = periodic_box(&spec.meta)?;
-        let model = spec.gns.init(
-            spec.features.node_width(),
-            spec.features.edge_width(),
-            spec.meta.dim,
-            device,
-        );
+    pub fn new(gns: GnsConfig, spec: ModelSpec, device: &Device) -> Result<Self, LearnError> {
+        let model = init_network(&gns, &spec, device)?;
+        Self::with_model(gns, spec, model)
+    }
+
+    /// The simulator of an existing network `model` (of configuration `gns`).
+    ///
+    /// # Errors
+    /// When the dataset's box is invalid.
+    pub fn with_model(gns: GnsConfig, spec: ModelSpec, model: Gns) -> Result<Self, LearnError> {
+        let bx = spec.meta.periodic_box()?;
         Ok(Self {
+            gns,
             spec,
             model,
             engine: Engine::default(),
@@ -150,25 +91,23 @@ impl LearnedSimulator {
         })
     }
 
-    /// The model of a run directory: `model.json` and the weights in `weights`.
+    /// The model of a run directory (`config.yaml`, `model.json`) with the weights in
+    /// `weights`.
     ///
     /// # Errors
     /// When a file is missing or does not match the description.
-    pub fn load(run: &Path, weights: &Path, device: &Device) -> Result<Self> {
+    pub fn load(run: &Path, weights: &Path, device: &Device) -> Result<Self, LearnError> {
+        let dir = RunDir::new(run);
+        let cfg = dir.config()?;
         let spec = ModelSpec::read(run)?;
-        let mut sim = Self::new(spec, device)?;
-        let bytes =
-            std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
-        let record =
-            burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-                .map_err(|e| anyhow::anyhow!("{}: not a weights file: {e:?}", weights.display()))?;
-        sim.model = sim.model.try_load_record(record).map_err(|e| {
-            anyhow::anyhow!(
-                "{}: weights do not fit model.json: {e:?}",
-                weights.display()
-            )
-        })?;
+        let mut sim = Self::new(cfg.model, spec, device)?;
+        sim.model = RunDir::load_weights(weights, sim.model)?;
         Ok(sim)
+    }
+
+    /// Input frames per prediction.
+    pub fn input_frames(&self) -> usize {
+        self.spec.input_frames()
     }
 
     /// The box.
@@ -178,36 +117,7 @@ impl LearnedSimulator {
 
     /// The network's output for a graph (normalised acceleration).
     pub fn predict(&self, g: &GraphsTuple) -> GnsOutput {
-        self.predict_with(&self.model, g)
-    }
-
-    /// [`LearnedSimulator::predict`] with other weights of the same network (the
-    /// inference copy a rollout takes with `valid()`).
-    fn predict_with(&self, model: &Gns, g: &GraphsTuple) -> GnsOutput {
-        let f = &self.spec.features;
-        let nodes = f.nodes(g, &self.spec.normaliser);
-        let edges = f.edges(g);
-        model.forward(nodes, edges, g.senders.clone(), g.receivers.clone())
-    }
-
-    /// Training loss of a graph with a target: masked MSE of the normalised acceleration
-    /// (mean decoder) or the masked Gaussian negative log-likelihood.
-    ///
-    /// # Panics
-    /// When the graph has no target acceleration (a programming error).
-    pub fn loss(&self, g: &GraphsTuple) -> Tensor<1> {
-        let out = self.predict(g);
-        let target = self.spec.normaliser.normalise_acceleration(
-            g.target_acceleration
-                .clone()
-                .expect("a training graph carries its target"),
-        );
-        match (self.spec.gns.decoder, out.cholesky) {
-            (DecoderKind::Gaussian, Some(raw)) => {
-                gaussian_nll(out.mean, raw, target, g.node_mask.clone())
-            }
-            _ => masked_mse(out.mean, target, g.node_mask.clone()),
-        }
+        forward(&self.spec, &self.model, g)
     }
 
     /// A node and edge capacity for `n` particles with room for edges to grow.
@@ -232,16 +142,16 @@ impl LearnedSimulator {
         steps: usize,
         device: &Device,
         mut on_step: impl FnMut(usize),
-    ) -> Result<Vec<f32>> {
+    ) -> Result<Vec<f32>, LearnError> {
         let dim = self.spec.meta.dim;
-        let t = self.spec.input_frames;
+        let t = self.input_frames();
         let n = particle_type.len();
         if history.len() != t * n * dim {
-            bail!(
+            return Err(LearnError::Request(format!(
                 "a rollout starts from {t} frames of {n} particles in {dim}D ({} values), got {}",
                 t * n * dim,
                 history.len()
-            );
+            )));
         }
         let model = self.model.valid();
         let fused = self.engine.fused_on(device)?.then(|| FusedGns::new(&model));
@@ -259,22 +169,16 @@ impl LearnedSimulator {
                     capacity,
                 ) {
                     Ok(g) => break g,
-                    Err(e) => match e.downcast_ref::<mrflow_graphs::GraphsError>() {
-                        Some(mrflow_graphs::GraphsError::Capacity {
-                            what: "edges",
-                            needed,
-                            ..
-                        }) => {
-                            // the predicted state is denser than any training frame: grow
-                            capacity.edges = needed + needed / 2;
-                            tracing::info!(
-                                step,
-                                edges = capacity.edges,
-                                "rollout edge capacity grown"
-                            );
-                        }
-                        _ => return Err(e.context(format!("rollout step {step}"))),
-                    },
+                    Err(DataError::Graphs(GraphsError::Capacity {
+                        what: Slots::Edges,
+                        needed,
+                        ..
+                    })) => {
+                        // the predicted state is denser than any training frame: grow
+                        capacity.edges = needed + needed / 2;
+                        tracing::info!(step, edges = capacity.edges, "rollout edge capacity grown");
+                    }
+                    Err(e) => return Err(e.into()),
                 }
             };
             let next = self.integrate(&model, fused.as_ref(), &host, device, step)?;
@@ -295,7 +199,7 @@ impl LearnedSimulator {
         host: &HostGraph,
         device: &Device,
         step: usize,
-    ) -> Result<Vec<f32>> {
+    ) -> Result<Vec<f32>, LearnError> {
         let g = host.to_device(device);
         let out = match fused {
             Some(fused) => {
@@ -310,14 +214,14 @@ impl LearnedSimulator {
                     receivers,
                 )
             }
-            None => self.predict_with(model, &g),
+            None => forward(&self.spec, model, &g),
         };
         let acc = self.spec.normaliser.denormalise_acceleration(out.mean);
         let acc: Vec<f32> = acc
             .into_data()
             .convert::<f32>()
             .try_to_vec()
-            .map_err(|e| anyhow::anyhow!("reading the prediction back: {e:?}"))?;
+            .map_err(|e| LearnError::Readback(format!("{e:?}")))?;
         let dim = host.dim;
         let n = host.n_node;
         let cap = host.capacity.nodes;
@@ -332,7 +236,7 @@ impl LearnedSimulator {
                 *c = x[k] as f64 + v[k] as f64 + acc[k] as f64;
             }
             if p.iter().any(|c| !c.is_finite()) {
-                bail!("the rollout produced a non-finite position at step {step} (particle {i})");
+                return Err(LearnError::NonFinite { step, particle: i });
             }
             self.bx.wrap(&mut p);
             for (o, c) in next[i * dim..(i + 1) * dim].iter_mut().zip(&p) {
@@ -341,6 +245,32 @@ impl LearnedSimulator {
         }
         Ok(next)
     }
+}
+
+/// A fresh network for `spec`'s features.
+///
+/// # Errors
+/// When the configuration is invalid.
+pub(crate) fn init_network(
+    gns: &GnsConfig,
+    spec: &ModelSpec,
+    device: &Device,
+) -> Result<Gns, LearnError> {
+    gns.validate()?;
+    Ok(gns.init(
+        spec.features.node_width(),
+        spec.features.edge_width(),
+        spec.meta.dim,
+        device,
+    ))
+}
+
+/// The network's output for a graph: the features of `spec`, then `model`.
+pub fn forward(spec: &ModelSpec, model: &Gns, g: &GraphsTuple) -> GnsOutput {
+    let f = &spec.features;
+    let nodes = f.nodes(g, &spec.normaliser);
+    let edges = f.edges(g);
+    model.forward(nodes, edges, g.senders.clone(), g.receivers.clone())
 }
 
 /// Every float parameter of a module, flattened in visiting order: what "the same weights"

@@ -1,0 +1,227 @@
+//! What the binaries show of learning: a progress bar and `loss.png` while training, and
+//! `error.png` and `snapshots_<k>.png` after a rollout.
+
+use std::path::Path;
+
+use anyhow::Result;
+use indicatif::ProgressBar;
+
+use mrflow_data::DatasetMeta;
+use mrflow_learn::run::{MetricLine, RunDir};
+use mrflow_learn::train::Monitor;
+use mrflow_learn::{Rollout, RolloutReport};
+
+use crate::plot::{LinePlot, Mark, ParticlePlot, Series, line_plot, panels};
+use crate::simulate::styled_bar;
+
+/// A training monitor with a progress bar (loss, learning rate, steps per second) that
+/// redraws `loss.png` at every checkpoint.
+pub struct TrainProgress {
+    bar: ProgressBar,
+    show: bool,
+}
+
+impl TrainProgress {
+    /// A monitor whose bar is shown when `show`.
+    pub fn new(show: bool) -> Self {
+        Self {
+            bar: ProgressBar::hidden(),
+            show,
+        }
+    }
+}
+
+impl Monitor for TrainProgress {
+    fn start(&mut self, start: u64, end: u64) {
+        self.bar = styled_bar(self.show, end, "steps");
+        self.bar.set_position(start);
+    }
+
+    fn step(&mut self, step: u64) {
+        self.bar.set_position(step);
+    }
+
+    fn logged(&mut self, line: &MetricLine) {
+        match line {
+            MetricLine::Train {
+                loss,
+                lr,
+                steps_per_s,
+                ..
+            } => self.bar.set_message(format!(
+                "loss {loss:.4e} lr {lr:.2e} {steps_per_s:.2} steps/s"
+            )),
+            MetricLine::Valid { step, .. } => self.bar.println(format!("step {step}: {line:?}")),
+        }
+    }
+
+    fn checkpoint(&mut self, run: &RunDir, step: u64) {
+        // a picture that cannot be drawn must not stop a training run
+        if let Err(e) = plot_loss(run) {
+            tracing::warn!(step, "loss.png not drawn: {e:#}");
+        }
+    }
+
+    fn finish(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// `error.png` and `snapshots_<k>.png` of a rollout into `out`.
+///
+/// # Errors
+/// When a picture cannot be written.
+pub fn rollout_pictures(out: &Path, rollout: &Rollout) -> Result<()> {
+    for r in &rollout.trajectories {
+        let steps = r.predicted.len() / (r.n * rollout.meta.dim).max(1);
+        snapshots(
+            &out.join(format!("snapshots_{}.png", r.trajectory)),
+            &rollout.meta,
+            &r.predicted,
+            &r.truth,
+            &r.last_input,
+            r.n,
+            steps,
+        )?;
+    }
+    error_plot(&out.join("error.png"), &rollout.report)
+}
+
+/// Redraws `loss.png` from `metrics.jsonl`.
+///
+/// # Errors
+/// When the metrics cannot be read or the picture cannot be written.
+pub fn plot_loss(run: &RunDir) -> Result<()> {
+    let lines = run.metrics()?;
+    let train: Vec<(f64, f64)> = lines
+        .iter()
+        .filter_map(|l| match l {
+            MetricLine::Train { step, loss, .. } => Some((*step as f64, *loss)),
+            _ => None,
+        })
+        .collect();
+    let valid: Vec<(f64, f64)> = lines
+        .iter()
+        .filter_map(|l| match l {
+            MetricLine::Valid { step, mse20, .. } => Some((*step as f64, *mse20)),
+            _ => None,
+        })
+        .collect();
+    let series = [
+        Series {
+            label: "training loss (normalised acceleration MSE)".into(),
+            points: train,
+            mark: Mark::Line,
+            colour: Some(0),
+        },
+        Series {
+            label: "validation position MSE20 (length^2)".into(),
+            points: valid,
+            mark: Mark::LineDots,
+            colour: Some(3),
+        },
+    ];
+    line_plot(
+        &run.path().join("loss.png"),
+        &LinePlot {
+            title: "training",
+            x_label: "step",
+            y_label: "loss / MSE",
+            log_y: true,
+            series: &series,
+        },
+    )?;
+    Ok(())
+}
+
+fn error_plot(path: &Path, report: &RolloutReport) -> Result<()> {
+    let series: Vec<Series> = report
+        .trajectories
+        .iter()
+        .map(|r| Series {
+            label: format!("trajectory {}", r.trajectory),
+            points: r
+                .mse_per_step
+                .iter()
+                .enumerate()
+                .map(|(s, &m)| ((s + 1) as f64, m))
+                .collect(),
+            mark: Mark::Line,
+            colour: None,
+        })
+        .collect();
+    line_plot(
+        path,
+        &LinePlot {
+            title: "rollout position error",
+            x_label: "rollout step",
+            y_label: "position MSE [length^2]",
+            log_y: true,
+            series: &series,
+        },
+    )?;
+    Ok(())
+}
+
+/// Ground truth and prediction side by side at three steps, coloured by speed (the first
+/// step's from the last input frame).
+fn snapshots(
+    path: &Path,
+    meta: &DatasetMeta,
+    pred: &[f32],
+    truth: &[f32],
+    last_input: &[f32],
+    n: usize,
+    steps: usize,
+) -> Result<()> {
+    if meta.dim != 2 {
+        return Ok(());
+    }
+    let bx = meta.periodic_box()?;
+    let len = n * 2;
+    let picks: Vec<usize> = [0, steps / 2, steps - 1].into_iter().collect();
+    let mut data: Vec<(String, Vec<[f64; 2]>, Vec<f64>)> = Vec::new();
+    for &k in &picks {
+        for (name, v) in [("truth", truth), ("prediction", pred)] {
+            let x = &v[k * len..(k + 1) * len];
+            let prev = if k == 0 {
+                last_input
+            } else {
+                &v[(k - 1) * len..k * len]
+            };
+            let pos: Vec<[f64; 2]> = x
+                .chunks_exact(2)
+                .map(|p| [p[0] as f64, p[1] as f64])
+                .collect();
+            let speed: Vec<f64> = x
+                .chunks_exact(2)
+                .zip(prev.chunks_exact(2))
+                .map(|(a, b)| {
+                    let mut d = [0.0; 2];
+                    let (a, b) = ([a[0] as f64, a[1] as f64], [b[0] as f64, b[1] as f64]);
+                    bx.displacement(&a, &b, &mut d);
+                    (d[0] * d[0] + d[1] * d[1]).sqrt() / meta.dt
+                })
+                .collect();
+            data.push((format!("{name}, step {}", k + 1), pos, speed));
+        }
+    }
+    let plots: Vec<ParticlePlot> = data
+        .iter()
+        .map(|(title, pos, speed)| ParticlePlot {
+            title,
+            positions: pos,
+            values: speed,
+            value_label: "speed [length/time]",
+            x_range: (meta.bounds[0][0], meta.bounds[0][1]),
+            y_range: (meta.bounds[1][0], meta.bounds[1][1]),
+        })
+        .collect();
+    panels(
+        path,
+        "ground truth (left) and prediction (right)",
+        &plots,
+        None,
+    )?;
+    Ok(())
+}

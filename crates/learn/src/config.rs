@@ -1,0 +1,281 @@
+//! Run configurations (`configs/train/*.yaml`): the dataset, the network, the optimiser
+//! and the schedule of a training run, with `--set key=value` overrides and errors that
+//! name the file, the key and the value (through `mrflow-io`).
+
+use std::path::{Path, PathBuf};
+
+use mrflow_data::LearnDataset;
+use mrflow_io::{Format, Invalid, Validate};
+use mrflow_layers::GnsConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::error::LearnError;
+
+/// Where the trajectories come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "format", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DataSource {
+    /// An mrflow dataset directory (one trajectory, split in time).
+    Mrflow {
+        /// The directory `sph` wrote.
+        path: PathBuf,
+        /// Fractions of the frames for training and validation; the rest is the test
+        /// part (default: `[0.5, 0.25]`, LagrangeBench's 2:1:1).
+        #[serde(default = "default_split")]
+        split: [f64; 2],
+    },
+    /// A LagrangeBench directory (`metadata.json`, `{train,valid,test}.h5`); needs the
+    /// `hdf5` cargo feature.
+    Lagrangebench {
+        /// The directory.
+        path: PathBuf,
+    },
+}
+
+fn default_split() -> [f64; 2] {
+    [0.5, 0.25]
+}
+
+/// The data section of a run configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// The dataset.
+    pub source: DataSource,
+    /// Input frames per sample (default: `6`, i.e. 5 velocities).
+    #[serde(default = "default_input_frames")]
+    pub input_frames: usize,
+    /// Graphs per batch (default: `1`, LagrangeBench RPF-2D).
+    #[serde(default = "default_batch")]
+    pub batch_size: usize,
+    /// Random-walk noise on the input velocities, frame units (default: `3e-4`,
+    /// LagrangeBench RPF-2D).
+    #[serde(default = "default_noise")]
+    pub noise_std: f64,
+    /// Edge capacity over the most edges seen in the training frames (default: `1.2`).
+    #[serde(default = "default_headroom")]
+    pub edge_headroom: f64,
+    /// Batches the loader thread prepares ahead (default: `4`).
+    #[serde(default = "default_prefetch")]
+    pub prefetch: usize,
+}
+
+fn default_input_frames() -> usize {
+    6
+}
+fn default_batch() -> usize {
+    1
+}
+fn default_noise() -> f64 {
+    3e-4
+}
+fn default_headroom() -> f64 {
+    1.2
+}
+fn default_prefetch() -> usize {
+    4
+}
+
+/// Adam with an exponentially decaying learning rate,
+/// `lr(s) = lr_final + (lr - lr_final) * decay_rate^(s / decay_steps)`
+/// (LagrangeBench: `lr` 5e-4, `lr_final` 1e-6, rate 0.1 per 1e5 steps). Missing keys take
+/// the values of [`OptimizerConfig::default`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OptimizerConfig {
+    /// Initial learning rate (default: `5e-4`).
+    pub lr: f64,
+    /// Final learning rate (default: `1e-6`).
+    pub lr_final: f64,
+    /// Decay factor per `decay_steps` (default: `0.1`).
+    pub decay_rate: f64,
+    /// Steps over which the rate decays by `decay_rate` (default: `100000`).
+    pub decay_steps: u64,
+    /// Clip the gradient norm to this value (default: none).
+    #[serde(default)]
+    pub grad_clip_norm: Option<f64>,
+}
+
+impl Default for OptimizerConfig {
+    fn default() -> Self {
+        Self {
+            lr: 5e-4,
+            lr_final: 1e-6,
+            decay_rate: 0.1,
+            decay_steps: 100_000,
+            grad_clip_norm: None,
+        }
+    }
+}
+
+impl OptimizerConfig {
+    /// The learning rate at step `s`.
+    pub fn lr_at(&self, s: u64) -> f64 {
+        self.lr_final
+            + (self.lr - self.lr_final)
+                * self
+                    .decay_rate
+                    .powf(s as f64 / self.decay_steps.max(1) as f64)
+    }
+}
+
+/// How long to train and how often to log, save and validate. Missing keys take the
+/// values of [`ScheduleConfig::default`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScheduleConfig {
+    /// Training steps (default: `1000`).
+    pub steps: u64,
+    /// Steps between checkpoints (default: `200`).
+    pub checkpoint_every: u64,
+    /// Steps between `metrics.jsonl` lines (default: `10`).
+    pub log_every: u64,
+    /// Steps between validation rollouts; 0 turns them off (default: `500`).
+    pub validate_every: u64,
+    /// Steps of each validation rollout (default: `20`).
+    pub validation_steps: usize,
+}
+
+impl Default for ScheduleConfig {
+    fn default() -> Self {
+        Self {
+            steps: 1000,
+            checkpoint_every: 200,
+            log_every: 10,
+            validate_every: 500,
+            validation_steps: 20,
+        }
+    }
+}
+
+/// A training run (`configs/train/*.yaml`). Unknown keys are errors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Data.
+    pub data: DataConfig,
+    /// The network (default: GNS-10-128).
+    #[serde(default)]
+    pub model: GnsConfig,
+    /// The optimiser.
+    #[serde(default)]
+    pub optimizer: OptimizerConfig,
+    /// The schedule.
+    #[serde(default)]
+    pub schedule: ScheduleConfig,
+    /// Seed of the weights, the batch order and the noise (default: `0`).
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl RunConfig {
+    /// Reads a run configuration and applies `key=value` overrides (dotted keys, YAML
+    /// values, as `sph --set`); errors name the file, the key and the value.
+    ///
+    /// # Errors
+    /// When the file cannot be read, a key is unknown, a value has the wrong type or is
+    /// out of range.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self, LearnError> {
+        Ok(mrflow_io::load(path, overrides)?)
+    }
+
+    /// Parses a run configuration from YAML text; `source` names it in errors.
+    ///
+    /// # Errors
+    /// When a key is unknown, a value has the wrong type or is out of range.
+    pub fn from_yaml(text: &str, source: &Path, overrides: &[String]) -> Result<Self, LearnError> {
+        Ok(mrflow_io::parse(text, source, Format::Yaml, overrides)?)
+    }
+}
+
+impl Validate for RunConfig {
+    fn validate(&self) -> Result<(), Invalid> {
+        let d = &self.data;
+        Invalid::check(
+            d.input_frames >= 2,
+            "data.input_frames",
+            d.input_frames,
+            "must be at least 2 (one velocity)",
+        )?;
+        Invalid::check(
+            d.batch_size >= 1,
+            "data.batch_size",
+            d.batch_size,
+            "must be at least 1",
+        )?;
+        Invalid::non_negative("data.noise_std", d.noise_std)?;
+        Invalid::check(
+            d.edge_headroom.is_finite() && d.edge_headroom >= 1.0,
+            "data.edge_headroom",
+            d.edge_headroom,
+            "must be at least 1",
+        )?;
+        if let DataSource::Mrflow { split, .. } = &d.source {
+            let [train, valid] = *split;
+            Invalid::check(
+                train > 0.0 && valid >= 0.0 && train + valid <= 1.0,
+                "data.source.split",
+                format!("{split:?}"),
+                "needs 0 < train, 0 <= valid, train + valid <= 1",
+            )?;
+        }
+        let o = &self.optimizer;
+        Invalid::positive("optimizer.lr", o.lr)?;
+        Invalid::non_negative("optimizer.lr_final", o.lr_final)?;
+        Invalid::check(
+            o.decay_rate > 0.0 && o.decay_rate <= 1.0,
+            "optimizer.decay_rate",
+            o.decay_rate,
+            "must be in (0, 1]",
+        )?;
+        Invalid::check(
+            o.decay_steps >= 1,
+            "optimizer.decay_steps",
+            0,
+            "must be at least 1",
+        )?;
+        if let Some(c) = o.grad_clip_norm {
+            Invalid::positive("optimizer.grad_clip_norm", c)?;
+        }
+        let s = &self.schedule;
+        for (key, v) in [
+            ("schedule.steps", s.steps),
+            ("schedule.checkpoint_every", s.checkpoint_every),
+            ("schedule.log_every", s.log_every),
+        ] {
+            Invalid::check(v >= 1, key, v, "must be at least 1")?;
+        }
+        self.model.validate().map_err(|e| match e {
+            mrflow_layers::LayersError::Config { key, value, reason } => {
+                Invalid::new(key, value, reason).within("model")
+            }
+        })
+    }
+}
+
+/// Loads the dataset a run configuration names.
+///
+/// # Errors
+/// File errors (naming the file), or an `hdf5` source in a build without the feature.
+pub fn load_dataset(source: &DataSource, input_frames: usize) -> Result<LearnDataset, LearnError> {
+    match source {
+        DataSource::Mrflow { path, split } => {
+            Ok(mrflow_data::mrflow::read(path, *split, input_frames + 1)?)
+        }
+        DataSource::Lagrangebench { path } => read_lagrangebench(path),
+    }
+}
+
+#[cfg(feature = "hdf5")]
+fn read_lagrangebench(path: &Path) -> Result<LearnDataset, LearnError> {
+    Ok(mrflow_data::lagrangebench::read(path)?)
+}
+
+#[cfg(not(feature = "hdf5"))]
+fn read_lagrangebench(path: &Path) -> Result<LearnDataset, LearnError> {
+    Err(LearnError::Request(format!(
+        "{}: reading LagrangeBench HDF5 datasets needs the `hdf5` cargo feature \
+         (apt-get install libhdf5-dev, then build with --features hdf5)",
+        path.display()
+    )))
+}

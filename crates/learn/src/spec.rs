@@ -1,0 +1,124 @@
+//! `model.json`: what a rollout needs besides the network configuration (in the run's
+//! `config.yaml`) and the weights: the input features, the normalisation and the dataset's
+//! metadata, all derived from the training data when the run starts.
+
+use std::path::Path;
+
+use mrflow_data::window::statistics;
+use mrflow_data::{DatasetMeta, LearnDataset, Normalisation};
+use mrflow_layers::featurize::{Features, Normaliser};
+use serde::{Deserialize, Serialize};
+
+use crate::config::RunConfig;
+use crate::error::LearnError;
+
+/// Name of the model description in a run directory.
+pub const MODEL_JSON: &str = "model.json";
+/// Format tag of `model.json`.
+pub const MODEL_FORMAT: &str = "mrflow-model-v2";
+
+/// What a rollout needs besides the network configuration and the weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// The input features (their `n_velocities + 1` is the number of input frames).
+    pub features: Features,
+    /// The normalisation the network was trained with (statistics combined with the
+    /// training noise).
+    pub normaliser: Normaliser,
+    /// The training split's statistics (before combining with the noise).
+    pub stats: Normalisation,
+    /// The dataset's metadata (box, frame time, radius, force).
+    pub meta: DatasetMeta,
+    /// Edges per real node seen in training (sizes rollout capacities).
+    pub edges_per_node: f64,
+}
+
+impl ModelSpec {
+    /// The description of a run with `cfg` on the training data of `ds`.
+    ///
+    /// # Errors
+    /// When the training statistics cannot be computed.
+    pub fn new(
+        cfg: &RunConfig,
+        ds: &LearnDataset,
+        edges_per_node: f64,
+    ) -> Result<Self, LearnError> {
+        let stats = statistics(&ds.meta, &ds.train)?;
+        let meta = &ds.meta;
+        let n_types = ds
+            .train
+            .sequences
+            .iter()
+            .flat_map(|s| s.particle_type.iter())
+            .copied()
+            .max()
+            .map_or(1, |m| (m.max(0) + 1) as usize);
+        let features = Features {
+            dim: meta.dim,
+            n_velocities: cfg.data.input_frames - 1,
+            n_particle_types: n_types,
+            resolution: false,
+            external_force: meta.external_force.is_some(),
+            bounds: meta.bounds.clone(),
+            periodic: meta.periodic.clone(),
+            radius: meta.connectivity_radius,
+        };
+        let normaliser = Normaliser::new(
+            (&stats.velocity.mean, &stats.velocity.std),
+            (&stats.acceleration.mean, &stats.acceleration.std),
+            cfg.data.noise_std,
+        );
+        Ok(Self {
+            format: MODEL_FORMAT.into(),
+            features,
+            normaliser,
+            stats,
+            meta: meta.clone(),
+            edges_per_node,
+        })
+    }
+
+    /// Input frames per prediction.
+    pub fn input_frames(&self) -> usize {
+        self.features.n_velocities + 1
+    }
+
+    /// Reads `model.json` from a run directory.
+    ///
+    /// # Errors
+    /// When the file is missing, malformed or of another format (naming it).
+    pub fn read(run: &Path) -> Result<Self, LearnError> {
+        let path = run.join(MODEL_JSON);
+        let text = std::fs::read_to_string(&path).map_err(|source| LearnError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let spec: Self = serde_json::from_str(&text).map_err(|e| LearnError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        if spec.format != MODEL_FORMAT {
+            return Err(LearnError::Format {
+                path,
+                reason: format!("format {:?}, expected {MODEL_FORMAT:?}", spec.format),
+            });
+        }
+        Ok(spec)
+    }
+
+    /// Writes `model.json` atomically.
+    ///
+    /// # Errors
+    /// I/O errors, naming the file.
+    pub fn write(&self, run: &Path) -> Result<(), LearnError> {
+        let path = run.join(MODEL_JSON);
+        let text = serde_json::to_string_pretty(self).map_err(|e| LearnError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        Ok(mrflow_io::write_atomic_bytes(&path, text.as_bytes())?)
+    }
+}

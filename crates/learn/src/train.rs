@@ -1,0 +1,305 @@
+//! Training into a self-contained run directory ([`crate::run`]): Adam with an
+//! exponentially decaying learning rate over batches from a loader thread, periodic
+//! logging, validation and checkpoints, generic over the [`Objective`] it minimises.
+//! [`train_gns`] sets up the GNS/LagrangeBench recipe (Sanchez-Gonzalez et al. 2020;
+//! Toshev et al. 2023): MSE on the normalised acceleration with random-walk input noise.
+//!
+//! Interrupting (the `interrupt` flag, Ctrl-C in the binary) writes a checkpoint;
+//! resuming continues the same run: batches depend only on the seed and the step, so the
+//! continued run sees the batches the uninterrupted one would have (tested bit for bit).
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use mrflow_data::loader::{BatchSource, Loader, estimate_capacity};
+
+use crate::config::{RunConfig, load_dataset};
+use crate::error::LearnError;
+use crate::objective::{NextAcceleration, Objective};
+use crate::run::{MetricLine, RunDir, State};
+use crate::spec::ModelSpec;
+
+/// Edge capacities are estimated from up to this many training frames.
+const CAPACITY_SAMPLE_FRAMES: usize = 512;
+
+/// Options of a training invocation.
+pub struct TrainOptions<'a> {
+    /// Run directory.
+    pub run: &'a Path,
+    /// Continue the run in `run`.
+    pub resume: bool,
+    /// Training device (autodiff is turned on by the loop).
+    pub device: &'a Device,
+    /// Set to stop cleanly with a checkpoint (Ctrl-C).
+    pub interrupt: Arc<AtomicBool>,
+    /// Stop (as if interrupted) after this many steps of this invocation.
+    pub max_steps: Option<u64>,
+}
+
+/// What a training invocation did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainSummary {
+    /// Steps done in total (over every invocation).
+    pub step: u64,
+    /// True when interrupted or stopped by `max_steps` before the schedule ended.
+    pub interrupted: bool,
+    /// Mean loss of the first and the last logged interval of this invocation.
+    pub first_loss: f64,
+    /// See `first_loss`.
+    pub last_loss: f64,
+    /// Training steps per second of this invocation.
+    pub steps_per_second: f64,
+}
+
+/// Watches a training run: progress bars, pictures. Every method defaults to nothing.
+pub trait Monitor {
+    /// Training runs from step `start` to `end`.
+    fn start(&mut self, start: u64, end: u64) {
+        let _ = (start, end);
+    }
+    /// A step is done.
+    fn step(&mut self, step: u64) {
+        let _ = step;
+    }
+    /// A line was appended to `metrics.jsonl`.
+    fn logged(&mut self, line: &MetricLine) {
+        let _ = line;
+    }
+    /// A checkpoint of `run` was written at `step`.
+    fn checkpoint(&mut self, run: &RunDir, step: u64) {
+        let _ = (run, step);
+    }
+    /// The invocation ends.
+    fn finish(&mut self) {}
+}
+
+/// A monitor that shows nothing.
+pub struct Silent;
+
+impl Monitor for Silent {}
+
+/// Trains (or continues) the GNS run in `opts.run` with `cfg` (a resumed run reads its
+/// `config.yaml`; pass it as `cfg`): loads the dataset, sizes the batches, writes
+/// `config.yaml` and `model.json` for a new run, and calls [`fit`].
+///
+/// # Errors
+/// Data, capacity and file errors, naming the file or the step; a non-finite loss stops
+/// the run with the step.
+pub fn train_gns(
+    cfg: &RunConfig,
+    opts: &TrainOptions,
+    monitor: &mut dyn Monitor,
+) -> Result<TrainSummary, LearnError> {
+    let run = RunDir::new(opts.run);
+    let ds = Arc::new(load_dataset(&cfg.data.source, cfg.data.input_frames)?);
+    let d = &cfg.data;
+    let capacity = estimate_capacity(
+        &ds.meta,
+        &ds.train,
+        d.batch_size,
+        d.edge_headroom,
+        CAPACITY_SAMPLE_FRAMES,
+    )?;
+    let spec = if opts.resume {
+        ModelSpec::read(opts.run)?
+    } else {
+        let nodes = ds
+            .train
+            .sequences
+            .iter()
+            .map(|s| s.n_particles)
+            .max()
+            .unwrap_or(1);
+        let edges_per_node =
+            capacity.edges as f64 / d.edge_headroom / (d.batch_size * nodes) as f64;
+        let spec = ModelSpec::new(cfg, &ds, edges_per_node)?;
+        run.create(cfg)?;
+        spec.write(opts.run)?;
+        spec
+    };
+    let source = BatchSource::new(
+        ds.clone(),
+        d.input_frames,
+        d.batch_size,
+        d.noise_std,
+        cfg.seed,
+        capacity,
+    )?;
+    let objective =
+        NextAcceleration::new(cfg.model, spec).with_validation(ds, cfg.schedule.validation_steps);
+    fit(&objective, cfg, Arc::new(source), opts, monitor)
+}
+
+/// The optimiser of `cfg`: Adam (epsilon 1e-8), with gradient-norm clipping if asked.
+fn optimizer(cfg: &RunConfig) -> ModuleOptimizer {
+    let mut adam = AdamConfig::new().with_epsilon(1e-8);
+    if let Some(c) = cfg.optimizer.grad_clip_norm {
+        adam = adam.with_grad_clipping(Some(burn::grad_clipping::GradientClippingConfig::Norm(
+            c as f32,
+        )));
+    }
+    adam.init()
+}
+
+/// The state a (resumed) run starts from: the model, the optimiser, the step and the wall
+/// time so far.
+fn start_state<O: Objective>(
+    objective: &O,
+    cfg: &RunConfig,
+    run: &RunDir,
+    device: &Device,
+) -> Result<(O::Model, ModuleOptimizer, State), LearnError> {
+    device.seed(cfg.seed);
+    let model = objective.init(device)?;
+    let optim = optimizer(cfg);
+    let Some(state) = run.state()? else {
+        return Ok((
+            model,
+            optim,
+            State {
+                step: 0,
+                wall_s: 0.0,
+            },
+        ));
+    };
+    let model = RunDir::load_weights(&run.weights(state.step), model)?;
+    let optim = run.load_optimizer(state.step, optim)?;
+    // metrics after the checkpoint were not saved with it: drop them
+    run.truncate_metrics(state.step)?;
+    tracing::info!(step = state.step, "resumed");
+    Ok((model, optim, state))
+}
+
+/// Running means of the loss over logging intervals.
+struct Interval {
+    sum: f64,
+    steps: u64,
+    since: Instant,
+    first: f64,
+    last: f64,
+}
+
+impl Interval {
+    fn new() -> Self {
+        Self {
+            sum: 0.0,
+            steps: 0,
+            since: Instant::now(),
+            first: f64::NAN,
+            last: f64::NAN,
+        }
+    }
+
+    /// The interval's line, and a new interval.
+    fn close(&mut self, step: u64, lr: f64) -> MetricLine {
+        let loss = self.sum / self.steps.max(1) as f64;
+        let steps_per_s = self.steps as f64 / self.since.elapsed().as_secs_f64().max(1e-9);
+        if self.first.is_nan() {
+            self.first = loss;
+        }
+        self.last = loss;
+        (self.sum, self.steps, self.since) = (0.0, 0, Instant::now());
+        MetricLine::Train {
+            step,
+            loss,
+            lr,
+            steps_per_s,
+        }
+    }
+}
+
+/// Minimises `objective` over the batches of `source` with the optimiser and schedule of
+/// `cfg`, in the run directory `opts.run` (created by the caller, with its
+/// `config.yaml`), from its last checkpoint when there is one.
+///
+/// # Errors
+/// Batch, file and validation errors; a non-finite loss stops the run with the step.
+pub fn fit<O: Objective>(
+    objective: &O,
+    cfg: &RunConfig,
+    source: Arc<BatchSource>,
+    opts: &TrainOptions,
+    monitor: &mut dyn Monitor,
+) -> Result<TrainSummary, LearnError> {
+    let run = RunDir::new(opts.run);
+    let device = opts.device.clone().autodiff();
+    let (mut model, mut optim, state) = start_state(objective, cfg, &run, &device)?;
+    let (start, end) = (state.step, cfg.schedule.steps);
+    let stop_at = opts.max_steps.map_or(end, |m| (start + m).min(end));
+    let mut loader = Loader::spawn(source, start..stop_at, cfg.data.prefetch);
+    monitor.start(start, end);
+    let t0 = Instant::now();
+    let wall = |t0: &Instant| state.wall_s + t0.elapsed().as_secs_f64();
+    let mut interval = Interval::new();
+    let mut step = start;
+    let mut interrupted = false;
+    while step < stop_at {
+        if opts.interrupt.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
+        let Some(batch) = loader.next_batch() else {
+            return Err(LearnError::Request(format!(
+                "the loader stopped before step {step}"
+            )));
+        };
+        let g = batch?.1.to_device(&device);
+        let loss = objective.loss(&model, &g);
+        let value = f64::from(loss.clone().into_scalar::<f32>());
+        if !value.is_finite() {
+            return Err(LearnError::Loss {
+                step,
+                value,
+                run: opts.run.to_path_buf(),
+            });
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        let lr = cfg.optimizer.lr_at(step);
+        model = optim.step(lr, model, grads);
+        step += 1;
+        (interval.sum, interval.steps) = (interval.sum + value, interval.steps + 1);
+        monitor.step(step);
+        let s = &cfg.schedule;
+        if step.is_multiple_of(s.log_every) || step == stop_at {
+            let line = interval.close(step, lr);
+            run.append_metric(&line)?;
+            monitor.logged(&line);
+        }
+        if s.validate_every > 0
+            && step.is_multiple_of(s.validate_every)
+            && let Some(line) = objective.validate(&model, step, opts.device)?
+        {
+            run.append_metric(&line)?;
+            monitor.logged(&line);
+        }
+        if step.is_multiple_of(s.checkpoint_every) || step == stop_at {
+            let state = State {
+                step,
+                wall_s: wall(&t0),
+            };
+            run.save_checkpoint(&model, &optim, &state)?;
+            monitor.checkpoint(&run, step);
+        }
+    }
+    drop(loader);
+    if interrupted && step > start {
+        let state = State {
+            step,
+            wall_s: wall(&t0),
+        };
+        run.save_checkpoint(&model, &optim, &state)?;
+        monitor.checkpoint(&run, step);
+    }
+    monitor.finish();
+    Ok(TrainSummary {
+        step,
+        interrupted: interrupted || step < end,
+        first_loss: interval.first,
+        last_loss: interval.last,
+        steps_per_second: (step - start) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+    })
+}

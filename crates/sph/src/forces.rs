@@ -1,0 +1,411 @@
+//! The host force loop of both solvers: summation density (eq. 10, or eq. 11 in dual
+//! resolution), the Tait pressure (eq. 13), the transport-velocity shift (Adami et al.
+//! 2013) and the momentum equation (eq. 12), one pass each over the neighbours of every
+//! particle, rayon across particles, no per-edge temporaries. Equation numbers are those of
+//! Bohaju et al. 2023, appendix F (`docs/equations.md`).
+//!
+//! What differs between resolution modes is a [`PairRule`](crate::forces::PairRule): which kernel a pair uses and
+//! the pair weight of eq. (12); the dual-resolution solver also passes the density of its
+//! previous evaluation, which makes the density eq. (11). [`Uniform`](crate::forces::Uniform) is the single-resolution rule, [`TwoLevels`](crate::forces::TwoLevels)
+//! the dual-resolution one; the single-resolution fused engine and the dual-resolution
+//! solver both call [`evaluate`](crate::forces::evaluate).
+
+use mrflow_graphs::{NeighborList, Real, min_image};
+use rayon::prelude::*;
+
+use crate::kernel::QuinticKernel;
+use crate::physics::Physics;
+
+/// A kernel with its squared support and its value at zero in the arithmetic `T`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairKernel<T> {
+    /// The kernel.
+    pub kernel: QuinticKernel,
+    /// `(3h)^2` in `T`.
+    support2: T,
+    /// `W(0)` in `T` (evaluated in `f64`).
+    w0: T,
+}
+
+impl<T: Real> PairKernel<T> {
+    /// `kernel` in the arithmetic `T`.
+    pub fn new(kernel: QuinticKernel) -> Self {
+        Self {
+            support2: T::of(kernel.support() * kernel.support()),
+            w0: T::of(kernel.w(0.0)),
+            kernel,
+        }
+    }
+}
+
+/// How two particles interact in one resolution mode.
+pub trait PairRule<T: Real>: Sync {
+    /// The kernel of particle `i`'s own term in its density.
+    fn self_kernel(&self, i: usize) -> &PairKernel<T>;
+    /// The kernel of the pair `(i, j)`.
+    fn kernel(&self, i: usize, j: usize) -> &PairKernel<T>;
+    /// The pair weight of eq. (12) (and of the transport-velocity shift).
+    fn weight(vol_i: T, vol_j: T) -> T;
+}
+
+/// Single resolution: one kernel, the weight `V_i^2 + V_j^2` of eq. (12), density eq. (10).
+#[derive(Clone, Copy, Debug)]
+pub struct Uniform<T> {
+    kernel: PairKernel<T>,
+}
+
+impl<T: Real> Uniform<T> {
+    /// The rule of `kernel`.
+    pub fn new(kernel: QuinticKernel) -> Self {
+        Self {
+            kernel: PairKernel::new(kernel),
+        }
+    }
+}
+
+impl<T: Real> PairRule<T> for Uniform<T> {
+    #[inline(always)]
+    fn self_kernel(&self, _: usize) -> &PairKernel<T> {
+        &self.kernel
+    }
+
+    #[inline(always)]
+    fn kernel(&self, _: usize, _: usize) -> &PairKernel<T> {
+        &self.kernel
+    }
+
+    #[inline(always)]
+    fn weight(vol_i: T, vol_j: T) -> T {
+        vol_i * vol_i + vol_j * vol_j
+    }
+}
+
+/// Dual resolution (Hu et al. 2017): fine particles of smoothing length `h`, coarse ones
+/// of `2h`, pairs with `W(r, h_ij)`, `h_ij = (h_i + h_j)/2`, density eq. (11), and the pair
+/// weight `2 V_i V_j` instead of eq. (12)'s `V_i^2 + V_j^2`.
+///
+/// The two weights are equal for equal volumes, but where a fine particle (volume `V`)
+/// meets a coarse one (`4 V` in 2D) only `sum_j V_j grad W_ij` vanishes for a uniform
+/// state, so with the original weight a constant (background) pressure pushes particles
+/// across the interface. Both are antisymmetric in the pair, so momentum stays exact.
+/// Measured on the crossing RPF scene at dx = 0.025: profile error at t = 1 of 6.4% with
+/// `V_i^2 + V_j^2`, 0.7% with `2 V_i V_j` (README, dual resolution).
+#[derive(Clone, Copy, Debug)]
+pub struct TwoLevels<'a, T> {
+    /// Fine-fine, fine-coarse and coarse-coarse kernels.
+    kernels: [PairKernel<T>; 3],
+    coarse: &'a [bool],
+}
+
+impl<'a, T: Real> TwoLevels<'a, T> {
+    /// The rule for particles flagged `coarse`, fine smoothing length `h_fine`.
+    pub fn new(dim: usize, h_fine: f64, coarse: &'a [bool]) -> Self {
+        let k = |h| PairKernel::new(QuinticKernel::new(dim, h));
+        Self {
+            kernels: [k(h_fine), k(1.5 * h_fine), k(2.0 * h_fine)],
+            coarse,
+        }
+    }
+
+    #[inline(always)]
+    fn level(&self, i: usize) -> usize {
+        usize::from(self.coarse[i])
+    }
+}
+
+impl<T: Real> PairRule<T> for TwoLevels<'_, T> {
+    #[inline(always)]
+    fn self_kernel(&self, i: usize) -> &PairKernel<T> {
+        &self.kernels[2 * self.level(i)]
+    }
+
+    #[inline(always)]
+    fn kernel(&self, i: usize, j: usize) -> &PairKernel<T> {
+        &self.kernels[self.level(i) + self.level(j)]
+    }
+
+    #[inline(always)]
+    fn weight(vol_i: T, vol_j: T) -> T {
+        T::of(2.0) * vol_i * vol_j
+    }
+}
+
+/// The particle state a force evaluation reads, row-major `[n * dim]` (`[n]` for masses).
+#[derive(Clone, Copy, Debug)]
+pub struct State<'a, T> {
+    /// Positions inside the box.
+    pub positions: &'a [T],
+    /// Velocities.
+    pub velocities: &'a [T],
+    /// Masses.
+    pub mass: &'a [T],
+}
+
+/// What one evaluation computes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Forces<T> {
+    /// `[n]` density.
+    pub density: Vec<T>,
+    /// `[n * dim]` acceleration, body force included.
+    pub acceleration: Vec<T>,
+    /// `[n * dim]` transport-velocity shift `tau b`; `None` without a transport velocity.
+    pub shift: Option<Vec<T>>,
+}
+
+/// The pair geometry of one evaluation: minimum-image offsets in `T`.
+struct Pairs<'a, T, const D: usize> {
+    pos: &'a [T],
+    lengths: [T; D],
+    periodic: [bool; D],
+}
+
+impl<'a, T: Real, const D: usize> Pairs<'a, T, D> {
+    fn of(physics: &Physics, pos: &'a [T]) -> Self {
+        let g = &physics.geometry;
+        Self {
+            pos,
+            lengths: std::array::from_fn(|k| T::of(g.lengths()[k])),
+            periodic: std::array::from_fn(|k| g.periodic()[k]),
+        }
+    }
+
+    /// `x_i - x_j` (minimum image) and its squared length.
+    #[inline(always)]
+    fn offset(&self, i: usize, j: usize) -> ([T; D], T) {
+        let mut d = [T::zero(); D];
+        let mut r2 = T::zero();
+        for (k, dk) in d.iter_mut().enumerate() {
+            let x = min_image(
+                self.pos[i * D + k] - self.pos[j * D + k],
+                self.lengths[k],
+                self.periodic[k],
+            );
+            *dk = x;
+            r2 = r2 + x * x;
+        }
+        (d, r2)
+    }
+}
+
+/// Density, pressure, shift and acceleration at `state`, with the pairs listed in `nl`
+/// (every pair within the kernel support must be listed). With `previous_density`, the
+/// density is eq. (11) with the volumes `V_j = m_j / rho_j` of that previous evaluation,
+/// and the shift uses those volumes too; without it, eq. (10) and the new volumes.
+///
+/// # Panics
+/// If the arrays disagree in length (a programming error of the caller).
+pub fn evaluate<T: Real, R: PairRule<T>>(
+    physics: &Physics,
+    rule: &R,
+    nl: &NeighborList,
+    state: State<'_, T>,
+    previous_density: Option<&[T]>,
+) -> Forces<T> {
+    match physics.dim {
+        2 => evaluate_d::<T, R, 2>(physics, rule, nl, state, previous_density),
+        _ => evaluate_d::<T, R, 3>(physics, rule, nl, state, previous_density),
+    }
+}
+
+fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
+    physics: &Physics,
+    rule: &R,
+    nl: &NeighborList,
+    state: State<'_, T>,
+    previous_density: Option<&[T]>,
+) -> Forces<T> {
+    let n = state.mass.len();
+    assert!(
+        state.positions.len() == n * D && state.velocities.len() == n * D,
+        "forces: {n} masses but {} position and {} velocity values in {D}D",
+        state.positions.len(),
+        state.velocities.len()
+    );
+    assert!(
+        previous_density.is_none_or(|p| p.len() == n),
+        "forces: eq. (11) needs the previous density of every particle"
+    );
+    let pairs = Pairs::<T, D>::of(physics, state.positions);
+    let density = density::<T, R, D>(rule, nl, &pairs, state.mass, previous_density);
+    let shift = physics.transport.map(|tv| {
+        // the volumes eq. (11) used, or the new ones for plain summation
+        let rho = previous_density.unwrap_or(&density);
+        transport_shift::<T, R, D>(rule, nl, &pairs, state.mass, rho, -tv.tau * tv.pressure)
+    });
+    let acceleration =
+        momentum::<T, R, D>(physics, rule, nl, &pairs, state, &density, shift.as_deref());
+    Forces {
+        density,
+        acceleration,
+        shift,
+    }
+}
+
+/// Eq. (10) `rho_i = sum_j m_j W_ij`, or with `previous` eq. (11), divided by
+/// `sum_j V_j W_ij`; the self term included.
+fn density<T: Real, R: PairRule<T>, const D: usize>(
+    rule: &R,
+    nl: &NeighborList,
+    pairs: &Pairs<'_, T, D>,
+    mass: &[T],
+    previous: Option<&[T]>,
+) -> Vec<T> {
+    (0..mass.len())
+        .into_par_iter()
+        .map(|i| {
+            let own = rule.self_kernel(i);
+            let vol = |j: usize| previous.map_or(T::zero(), |rho| mass[j] / rho[j]);
+            let mut num = mass[i] * own.w0;
+            let mut den = vol(i) * own.w0;
+            for &j in nl.senders_of(i) {
+                let j = j as usize;
+                let k = rule.kernel(i, j);
+                let (_, r2) = pairs.offset(i, j);
+                if r2 < k.support2 {
+                    let w = k.kernel.w(r2.sqrt());
+                    num = num + mass[j] * w;
+                    if previous.is_some() {
+                        den = den + vol(j) * w;
+                    }
+                }
+            }
+            if previous.is_some() { num / den } else { num }
+        })
+        .collect()
+}
+
+/// The transport-velocity shift `tau b_i = -(tau p_b / m_i) sum_j w(V_i, V_j) dW/dr
+/// x_ij / r` with the rule's pair weight and the volumes of `rho`; `scale = -tau p_b`.
+fn transport_shift<T: Real, R: PairRule<T>, const D: usize>(
+    rule: &R,
+    nl: &NeighborList,
+    pairs: &Pairs<'_, T, D>,
+    mass: &[T],
+    rho: &[T],
+    scale: f64,
+) -> Vec<T> {
+    let scale = T::of(scale);
+    let mut shift = vec![T::zero(); mass.len() * D];
+    shift
+        .par_chunks_exact_mut(D)
+        .enumerate()
+        .for_each(|(i, s)| {
+            let vol_i = mass[i] / rho[i];
+            let mut f = [T::zero(); D];
+            for &j in nl.senders_of(i) {
+                let j = j as usize;
+                let k = rule.kernel(i, j);
+                let (d, r2) = pairs.offset(i, j);
+                if r2 >= k.support2 || r2 == T::zero() {
+                    continue;
+                }
+                let r = r2.sqrt();
+                let coef = R::weight(vol_i, mass[j] / rho[j]) * k.kernel.dw_dr(r) / r;
+                for (fk, dk) in f.iter_mut().zip(d) {
+                    *fk = *fk + coef * dk;
+                }
+            }
+            let scale = scale / mass[i];
+            for (sk, fk) in s.iter_mut().zip(f) {
+                *sk = scale * fk;
+            }
+        });
+    shift
+}
+
+/// Eq. (12): `a_i = 1/m_i sum_j w(V_i, V_j) dW/dr / r [-p~_ij x_ij + eta v_ij] + g_i` with
+/// `p~_ij = (rho_j p_i + rho_i p_j)/(rho_i + rho_j)`, plus `(A_i + A_j)/2 . x_ij`,
+/// `A = rho v (x) tau b`, when there is a transport velocity.
+fn momentum<T: Real, R: PairRule<T>, const D: usize>(
+    physics: &Physics,
+    rule: &R,
+    nl: &NeighborList,
+    pairs: &Pairs<'_, T, D>,
+    state: State<'_, T>,
+    rho: &[T],
+    shift: Option<&[T]>,
+) -> Vec<T> {
+    let State {
+        positions: pos,
+        velocities: vel,
+        mass,
+    } = state;
+    let eos = physics.eos;
+    let pressure: Vec<T> = rho
+        .par_iter()
+        .map(|&r| T::of(eos.pressure(r.f64())))
+        .collect();
+    let eta = T::of(physics.viscosity);
+    let half = T::HALF;
+    let mut acc = vec![T::zero(); mass.len() * D];
+    acc.par_chunks_exact_mut(D).enumerate().for_each(|(i, a)| {
+        let vol_i = mass[i] / rho[i];
+        let (rho_i, p_i) = (rho[i], pressure[i]);
+        let mut f = [T::zero(); D];
+        for &j in nl.senders_of(i) {
+            let j = j as usize;
+            let k = rule.kernel(i, j);
+            let (d, r2) = pairs.offset(i, j);
+            if r2 >= k.support2 || r2 == T::zero() {
+                // outside the support, or coincident particles (dW/dr(0) = 0)
+                continue;
+            }
+            let r = r2.sqrt();
+            let (rho_j, p_j) = (rho[j], pressure[j]);
+            let p_avg = (rho_j * p_i + rho_i * p_j) / (rho_i + rho_j);
+            let coef = R::weight(vol_i, mass[j] / rho_j) * k.kernel.dw_dr(r) / r;
+            if let Some(shift) = shift {
+                let (mut sd_i, mut sd_j) = (T::zero(), T::zero());
+                for (kk, dk) in d.iter().enumerate() {
+                    sd_i = sd_i + shift[i * D + kk] * *dk;
+                    sd_j = sd_j + shift[j * D + kk] * *dk;
+                }
+                let (a_i, a_j) = (half * rho_i * sd_i, half * rho_j * sd_j);
+                for (kk, fk) in f.iter_mut().enumerate() {
+                    *fk = *fk + coef * (a_i * vel[i * D + kk] + a_j * vel[j * D + kk]);
+                }
+            }
+            for (kk, fk) in f.iter_mut().enumerate() {
+                let v_ij = vel[i * D + kk] - vel[j * D + kk];
+                *fk = *fk + coef * (eta * v_ij - p_avg * d[kk]);
+            }
+        }
+        let mut g = [T::zero(); D];
+        physics.body_force_at(&pos[i * D..(i + 1) * D], &mut g);
+        for k in 0..D {
+            a[k] = f[k] / mass[i] + g[k];
+        }
+    });
+    acc
+}
+
+/// Eq. (10) alone, `rho_i = sum_j m_j W_ij` with the rule's kernels.
+pub fn summation_density<T: Real, R: PairRule<T>>(
+    physics: &Physics,
+    rule: &R,
+    nl: &NeighborList,
+    state: State<'_, T>,
+) -> Vec<T> {
+    fn run<T: Real, R: PairRule<T>, const D: usize>(
+        physics: &Physics,
+        rule: &R,
+        nl: &NeighborList,
+        state: State<'_, T>,
+    ) -> Vec<T> {
+        let pairs = Pairs::<T, D>::of(physics, state.positions);
+        density::<T, R, D>(rule, nl, &pairs, state.mass, None)
+    }
+    match physics.dim {
+        2 => run::<T, R, 2>(physics, rule, nl, state),
+        _ => run::<T, R, 3>(physics, rule, nl, state),
+    }
+}
+
+/// The largest Euclidean norm of the rows of `v` (`[n * dim]`), as `f64`.
+pub fn max_norm<T: Real>(v: &[T], dim: usize) -> f64 {
+    v.par_chunks_exact(dim)
+        .map(|x| x.iter().fold(T::zero(), |s, &y| s + y * y))
+        .reduce(T::zero, |a, b| a.max(b))
+        .sqrt()
+        .f64()
+}
