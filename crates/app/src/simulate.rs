@@ -21,7 +21,8 @@ use mrflow_sph::solver::{Frame, Snapshot, Solver, total_steps};
 use mrflow_sph::{Scene, checkpoint};
 
 /// How a run ended.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// Reached `t_end`.
     Complete,
@@ -30,7 +31,7 @@ pub enum Outcome {
 }
 
 /// Summary of a run.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct RunSummary {
     /// How it ended.
     pub outcome: Outcome,

@@ -41,7 +41,7 @@ pub struct TrainOptions<'a> {
 }
 
 /// What a training invocation did.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct TrainSummary {
     /// Steps done in total (over every invocation).
     pub step: u64,

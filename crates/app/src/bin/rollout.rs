@@ -65,6 +65,10 @@ struct Args {
     /// No pictures and no progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Also write the metrics with the command, commit and machine to this result file
+    /// (e.g. results/rollout_gns_rpf2d_test.json).
+    #[arg(long)]
+    results: Option<PathBuf>,
 }
 
 fn main() -> Result<()> {
@@ -104,6 +108,9 @@ fn main() -> Result<()> {
         rollout_pictures(&args.out, &rollout)?;
     }
     let report = rollout.report;
+    if let Some(path) = &args.results {
+        mrflow_app::results::write(path, &report)?;
+    }
     println!(
         "{} split: MSE5 {:.3e}  MSE20 {:.3e}  MSE_all {:.3e}  Ekin MSE {:.3e}  Sinkhorn {:.3e}  \
          constant-velocity MSE20 {:.3e}  {:.1} ms/step",

@@ -47,6 +47,10 @@ struct Args {
     /// long runs want a larger value).
     #[arg(long, default_value_t = 30)]
     flush_every: u64,
+    /// Also write the run's summary (steps, frames, wall time, throughput) with the
+    /// command, commit and machine to this result file.
+    #[arg(long)]
+    results: Option<PathBuf>,
 }
 
 fn main() -> Result<()> {
@@ -67,6 +71,9 @@ fn main() -> Result<()> {
         ..RunOptions::new(&args.out, &device)
     };
     let summary = run_scene(&scene, &opts)?;
+    if let Some(path) = &args.results {
+        mrflow_app::results::write(path, &summary)?;
+    }
     tracing::info!(
         steps = summary.steps,
         frames = summary.frames,

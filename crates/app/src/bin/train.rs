@@ -42,6 +42,11 @@ struct Args {
     /// with).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
+    /// Also write the training budget and losses (steps, wall time, steps per second,
+    /// first and last loss, the resolved configuration) with the command, commit and
+    /// machine to this result file.
+    #[arg(long)]
+    results: Option<PathBuf>,
 }
 
 fn main() -> Result<()> {
@@ -73,6 +78,15 @@ fn main() -> Result<()> {
         },
         &mut TrainProgress::new(!args.quiet),
     )?;
+    if let Some(path) = &args.results {
+        let run = RunDir::new(&args.out);
+        let record = serde_json::json!({
+            "summary": summary,
+            "state": run.state()?,
+            "config": cfg,
+        });
+        mrflow_app::results::write(path, &record)?;
+    }
     tracing::info!(
         step = summary.step,
         first_loss = summary.first_loss,
