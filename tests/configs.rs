@@ -33,7 +33,7 @@ fn a_missing_scene_file_names_the_path() {
 
 #[test]
 fn rpf_scene_carries_the_public_jax_sph_parameters() {
-    // REFERENCE.md section 2
+    // docs/validation.md
     let s = common::scene("rpf2d", &[]);
     assert_eq!(
         (s.box_size.clone(), s.dx, s.dt),

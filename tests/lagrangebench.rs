@@ -1,6 +1,6 @@
 #![cfg(feature = "hdf5")]
 //! The LagrangeBench layout on two real datasets written by other tools
-//! (`shared/data/README.md`, copied into `data/fixtures/` so a checkout is self-contained):
+//! (`data/fixtures/`, copies of the team's shared data so a checkout is self-contained):
 //! content, round trip, and the errors for broken inputs.
 
 use std::path::{Path, PathBuf};

@@ -79,8 +79,9 @@ fn fused_and_tensor_engines_agree_to_round_off_in_f64() {
     eprintln!(
         "fused vs tensor f64 after 20 steps: density {e_rho:.2e}, positions {e_x:.2e}, velocities {e_v:.2e}"
     );
+    // measured: 5e-16, 1e-17, 7e-16
     assert!(
-        e_rho < 1e-13 && e_x < 1e-12 && e_v < 1e-10,
+        e_rho < 1e-14 && e_x < 1e-14 && e_v < 1e-13,
         "{e_rho} {e_x} {e_v}"
     );
 }
@@ -102,8 +103,9 @@ fn engines_agree_with_the_transport_velocity() {
         "with transport velocity, fused vs tensor: density {e_rho:.2e}, positions {e_x:.2e}, \
          velocities {e_v:.2e}; shift moved positions by {moved:.2e} (relative)"
     );
+    // measured: 5e-16, 1e-16, 3e-15
     assert!(
-        e_rho < 1e-13 && e_x < 1e-12 && e_v < 1e-10,
+        e_rho < 1e-14 && e_x < 1e-14 && e_v < 1e-13,
         "{e_rho} {e_x} {e_v}"
     );
     // and the shift really acts on a disordered state
@@ -217,6 +219,10 @@ fn wgpu_tensor_engine_matches_the_cpu() {
     ];
     for (dx, overrides) in cases {
         for precision in [Precision::F32, Precision::F64] {
+            if !gpu.supports_dtype(precision.dtype()) {
+                eprintln!("the adapter has no {precision:?}: skipped");
+                continue;
+            }
             let cpu = common::cpu();
             let (rho_c, x_c, v_c) = run_at(dx, overrides, EngineKind::Tensor, precision, 3, &cpu);
             let (rho_g, x_g, v_g) = run_at(dx, overrides, EngineKind::Tensor, precision, 3, &gpu);
@@ -229,8 +235,14 @@ fn wgpu_tensor_engine_matches_the_cpu() {
                 "wgpu vs flex, tensor {precision:?}, dx = {dx} {overrides:?}, 3 steps: \
                  density {er:.2e}, positions {ex:.2e}, velocities {ev:.2e}"
             );
+            // f32 on a GPU may contract and reorder; f64 must agree to f64 round-off
+            // (lavapipe: exactly, in both precisions)
+            let (tol_rho, tol_x, tol_v) = match precision {
+                Precision::F32 => (1e-5, 1e-5, 1e-3),
+                Precision::F64 => (1e-13, 1e-13, 1e-11),
+            };
             assert!(
-                er < 1e-5 && ex < 1e-5 && ev < 1e-3,
+                er < tol_rho && ex < tol_x && ev < tol_v,
                 "{precision:?} dx {dx}: {er} {ex} {ev}"
             );
         }

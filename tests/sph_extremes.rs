@@ -7,7 +7,7 @@ use mrflow_sph::{EngineKind, Precision, Simulation, SphError};
 
 #[test]
 fn tiny_time_step_freezes_f32_positions_and_says_so() {
-    // dt = 1e-7 as in the seed, with |v| <= 0.1: |dt v| <= 1e-8 is below half an f32 ulp
+    // dt = 1e-7 as in the runs of Bohaju et al. 2023, with |v| <= 0.1: |dt v| <= 1e-8 is below half an f32 ulp
     // of most coordinates (3e-8 for x in [0.5, 1), 1.5e-8 in [0.25, 0.5)).
     for engine in [EngineKind::Fused, EngineKind::Tensor] {
         let mut scene = common::scene(
@@ -118,7 +118,7 @@ fn healthy_f32_run_loses_almost_no_displacement() {
 
 #[test]
 fn very_low_reynolds_number_names_the_viscous_bound_or_runs_with_auto_dt() {
-    // The seed's Re = 0.015: with U = 1 and H = 1, nu = 1/0.015 = 66.7.
+    // The Re = 0.015 of Bohaju et al. 2023's RPF run: with U = 1 and H = 1, nu = 1/0.015 = 66.7.
     let scene = common::scene("rpf2d", &["dx=0.05", "fluid.viscosity=66.7"]);
     let mut sim = Simulation::new(&scene, &common::cpu()).unwrap();
     match sim.advance() {

@@ -11,7 +11,7 @@ fn rpf_profile_matches_the_series_and_converges_with_dx() {
     let coarse = res[0].profiles[0].rel_l2;
     let fine = res[1].profiles[0].rel_l2;
     eprintln!("RPF t = 1: rel L2 {coarse:.4} at dx = 0.05, {fine:.4} at dx = 0.025");
-    // JAX-SPH: 4.1% at t = 1 on the same case and measure (REFERENCE.md)
+    // JAX-SPH: 4.1% at t = 1 on the same case and measure (docs/validation.md)
     assert!(fine < 0.03, "dx = 0.025: {fine}");
     assert!(
         fine < coarse,

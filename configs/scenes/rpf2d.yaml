@@ -1,5 +1,5 @@
 # Reverse Poiseuille flow, 2D, with the public JAX-SPH / LagrangeBench parameters
-# (REFERENCE.md section 2): periodic 1 x 2 box, f_x = +1 below y = 1 and -1 above,
+# (docs/validation.md): periodic 1 x 2 box, f_x = +1 below y = 1 and -1 above,
 # dx = 0.025 (40 x 80 = 3200 particles), rho0 = 1, eta = 0.1, c0 = 10, gamma = 1,
 # p0 = 100, background pressure 0.05 p0 = 5, dt = 5e-4, frames every 100 steps.
 name: rpf2d

@@ -1,5 +1,6 @@
-# Dual-resolution reverse Poiseuille flow as in the seed: fine particles (dx = 0.0125) in
-# the lower half (0 <= y <= 1), coarse ones (2 dx = 0.025) in the upper half, so
+# Dual-resolution reverse Poiseuille flow as in the RPF run of Bohaju et al. 2023: fine
+# particles (dx = 0.0125) in the lower half (0 <= y <= 1), coarse ones (2 dx = 0.025) in
+# the upper half, so
 # 6400 fine + 1600 coarse = 8000 particles. The resolution bands run parallel to the flow:
 # no particle crosses the interface, so no split or merge is expected. Same fluid and
 # force as rpf2d.yaml; the time step comes from the fine particles (eq. 17).

@@ -1,4 +1,4 @@
-# Taylor-Green vortex, 2D, Re = 100 (REFERENCE.md section 2): unit periodic box,
+# Taylor-Green vortex, 2D, Re = 100 (docs/validation.md): unit periodic box,
 # u = -cos(2 pi x) sin(2 pi y), v = sin(2 pi x) cos(2 pi y), eta = 0.01, dx = 0.02
 # (2500 particles), dt = 4e-4, c0 = 10 (Mach 0.1), no background pressure in the EOS
 # (as JAX-SPH: in standard SPH it couples to particle disorder and makes the energy

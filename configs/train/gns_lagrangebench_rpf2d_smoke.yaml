@@ -1,5 +1,5 @@
 # A small GNS on the JAX-SPH RPF-2D run in LagrangeBench's layout (data/fixtures, a copy of
-# shared/data; needs the hdf5 feature): a few minutes on a CPU, to try the pipeline on data
+# data/fixtures; needs the hdf5 feature): a few minutes on a CPU, to try the pipeline on data
 # written by other tools.
 data:
   source: {format: lagrangebench, path: data/fixtures/lagrangebench_2D_RPF_3200_smoke}

@@ -1,5 +1,5 @@
-# GNS-10-128 on reverse Poiseuille flow 2D, with the LagrangeBench recipe (REFERENCE.md
-# section 4): 6 input frames (5 velocities), random-walk noise 3e-4, batch 1, Adam with
+# GNS-10-128 on reverse Poiseuille flow 2D, with the LagrangeBench recipe (docs/equations.md,
+# the learned simulator): 6 input frames (5 velocities), random-walk noise 3e-4, batch 1, Adam with
 # lr 5e-4 decaying by 0.1 per decay_steps towards 1e-6; LagrangeBench decays per 1e5 of its
 # 500k steps, this budget of 1,800 steps per 1,000 (lr 8e-6 at the end), so that the
 # learning rate falls within the hour instead of staying at 5e-4. The dataset is our solver's

@@ -484,6 +484,34 @@ where
         .light_line_style(BLACK.mix(0.04))
         .draw()?;
 
+    let (any_drawn, any_label) = draw_series(&mut chart, plot, drawable)?;
+    if any_label {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 15))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .margin(10)
+            .draw()?;
+    }
+    if !any_drawn {
+        no_data(&chart.plotting_area().strip_coord_spec())?;
+    }
+    Ok(())
+}
+
+/// Draws every series of `plot` (its drawable runs of points) with its legend entry;
+/// whether anything was drawn and whether any series has a label.
+fn draw_series<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    plot: &LinePlot,
+    drawable: &impl Fn(&(f64, f64)) -> bool,
+) -> Result<(bool, bool), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend + 'a,
+    CT: CoordTranslate<From = (f64, f64)>,
+{
     let mut any_drawn = false;
     let mut any_label = false;
     for (k, series) in plot.series.iter().enumerate() {
@@ -510,41 +538,44 @@ where
         let entry = chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), f64>>())?
             .label(series.label.as_str());
-        match series.mark {
-            Mark::Line => {
-                entry.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], line));
-            }
-            Mark::Dots => {
-                entry.legend(move |(x, y)| Circle::new((x + 11, y), 3.0, dot));
-            }
-            Mark::LineDots => {
-                entry.legend(move |(x, y)| {
-                    EmptyElement::at((x, y))
-                        + PathElement::new(vec![(0, 0), (22, 0)], line)
-                        + Circle::new((11, 0), 3.0, dot)
-                });
-            }
+        legend(entry, series.mark, line, dot);
+    }
+    Ok((any_drawn, any_label))
+}
+
+/// "no finite data" in the middle of `area`.
+fn no_data<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (w, h) = area.dim_in_pixel();
+    let style = TextStyle::from((FONT, 20).into_font())
+        .color(&RGBColor(110, 110, 110))
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    area.draw_text("no finite data", &style, (w as i32 / 2, h as i32 / 2))
+}
+
+/// The legend entry of a series drawn with `mark` in the styles `line` and `dot`.
+fn legend<'a, DB: DrawingBackend + 'a>(
+    entry: &mut plotters::chart::SeriesAnno<'a, DB>,
+    mark: Mark,
+    line: ShapeStyle,
+    dot: ShapeStyle,
+) {
+    match mark {
+        Mark::Line => {
+            entry.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], line));
+        }
+        Mark::Dots => {
+            entry.legend(move |(x, y)| Circle::new((x + 11, y), 3.0, dot));
+        }
+        Mark::LineDots => {
+            entry.legend(move |(x, y)| {
+                EmptyElement::at((x, y))
+                    + PathElement::new(vec![(0, 0), (22, 0)], line)
+                    + Circle::new((11, 0), 3.0, dot)
+            });
         }
     }
-    if any_label {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .margin(10)
-            .draw()?;
-    }
-    if !any_drawn {
-        let area = chart.plotting_area().strip_coord_spec();
-        let (w, h) = area.dim_in_pixel();
-        let style = TextStyle::from((FONT, 20).into_font())
-            .color(&RGBColor(110, 110, 110))
-            .pos(Pos::new(HPos::Center, VPos::Center));
-        area.draw_text("no finite data", &style, (w as i32 / 2, h as i32 / 2))?;
-    }
-    Ok(())
 }
 
 /// Pixel geometry of a particle figure.

@@ -10,8 +10,7 @@ use burn::tensor::Device;
 use serde::Serialize;
 
 use mrflow_multires::Region;
-use mrflow_sph::dual::DualSimulation;
-use mrflow_sph::{Particles, Scene, Simulation};
+use mrflow_sph::{Particles, Scene};
 
 use crate::plot::{LinePlot, Mark, Series, line_plot};
 use crate::validate::{PROFILE_BINS, Profile, rpf_profile, validation_dt};
@@ -131,10 +130,57 @@ fn kinetic(p: &Particles) -> f64 {
         .sum()
 }
 
+/// Runs `scene` on the solver it needs to each of `times` (fixed `dt`) and measures it
+/// against the analytic profile inside and outside `region`.
+fn measure(
+    label: &str,
+    scene: &Scene,
+    region: &Region,
+    times: &[f64],
+    device: &Device,
+    progress: &mut dyn FnMut(&str),
+) -> Result<TradeRun> {
+    let dt = scene.dt.context("a trade-off run needs a fixed dt")?;
+    let mut sim = mrflow_sph::start(scene, device)?;
+    let n0 = sim.n_particles();
+    let mut points = Vec::new();
+    let mut wall = 0.0;
+    for &t in times {
+        let start = Instant::now();
+        let target = (t / dt).round() as u64;
+        while sim.step() < target {
+            sim.advance()?;
+            if sim.step().is_multiple_of(1000) {
+                progress(&format!("{label}: t = {:.3}", sim.time()));
+            }
+        }
+        wall += start.elapsed().as_secs_f64();
+        points.push(point(&sim.frame()?.particles(), scene, region, sim.time())?);
+    }
+    let t_end = times.last().copied().unwrap_or(1.0);
+    let snap = sim.snapshot()?;
+    let totals = snap.counters.totals;
+    Ok(TradeRun {
+        label: label.into(),
+        particles: (n0, sim.n_particles()),
+        dt,
+        wall_s: wall,
+        wall_per_time: wall / t_end,
+        points,
+        splits: totals.splits,
+        merges: totals.merges,
+        merge_energy_loss: totals.kinetic_energy_lost / kinetic(&snap.frame.particles()),
+        conservation: (totals.max_mass_error, totals.max_momentum_error),
+    })
+}
+
 /// Runs the six configurations (fine only, coarse only, each dual scene with and
 /// without the transport velocity) to each of `times` and measures them. The fine-only
 /// run uses the dual scenes' fine `dx`, the coarse-only one twice that; the dual runs use
 /// the fine-only run's time step (eq. 17 at the fine h), the coarse-only run its own.
+///
+/// # Errors
+/// Times that do not ascend, a scene without `multi_resolution`, a solver failure.
 pub fn run_tradeoff(
     scenes: &TradeScenes<'_>,
     times: &[f64],
@@ -154,38 +200,17 @@ pub fn run_tradeoff(
         s.dt = Some(validation_dt(&s, 1.3));
         s.t_end = t_end;
         s.revalidate(Path::new(&format!("{} (dx = {spacing})", s.name)))?;
-        let mut sim = Simulation::new(&s, device)?;
-        let n0 = sim.particles()?.len();
-        let mut points = Vec::new();
-        let mut wall = 0.0;
-        for &t in times {
-            let start = Instant::now();
-            let target = (t / s.dt.unwrap_or(1.0)).round() as u64;
-            while sim.step < target {
-                sim.advance()?;
-                if sim.step % 1000 == 0 {
-                    progress(&format!("{label}: t = {:.3}", sim.time));
-                }
-            }
-            wall += start.elapsed().as_secs_f64();
-            points.push(point(&sim.particles()?, &s, &bands_region, sim.time)?);
-        }
-        let n1 = sim.particles()?.len();
-        runs.push(TradeRun {
-            label: label.into(),
-            particles: (n0, n1),
-            dt: s.dt.unwrap_or(f64::NAN),
-            wall_s: wall,
-            wall_per_time: wall / t_end,
-            points,
-            splits: 0,
-            merges: 0,
-            merge_energy_loss: 0.0,
-            conservation: (0.0, 0.0),
-        });
+        runs.push(measure(
+            label,
+            &s,
+            &bands_region,
+            times,
+            device,
+            &mut progress,
+        )?);
     }
-    let fine_dt = runs[0].dt;
-    // each dual scene as given and with the transport velocity (tau = 0.5 h/c0)
+    // each dual scene as given and with the transport velocity (tau = 0.5 h/c0), at the
+    // fine-only run's time step
     let with_tv = |scene: &Scene| {
         let mut s = scene.clone();
         s.transport_velocity = Some(mrflow_sph::scene::TransportVelocity {
@@ -202,39 +227,16 @@ pub fn run_tradeoff(
         ("dual, across, transport velocity", &crossing_tv),
     ] {
         let mut s = scene.clone();
-        s.dt = Some(fine_dt);
+        s.dt = Some(runs[0].dt);
         s.t_end = t_end;
-        let region = region_of(&s)?;
-        let mut sim = DualSimulation::new(&s, device)?;
-        let n0 = sim.len();
-        let mut points = Vec::new();
-        let mut wall = 0.0;
-        for &t in times {
-            let start = Instant::now();
-            let target = (t / fine_dt).round() as u64;
-            while sim.step < target {
-                sim.advance()?;
-                if sim.step % 1000 == 0 {
-                    progress(&format!("{label}: t = {:.3}", sim.time));
-                }
-            }
-            wall += start.elapsed().as_secs_f64();
-            points.push(point(&sim.state().particles, &s, &region, sim.time)?);
-        }
-        let end = sim.state().particles;
-        let t = sim.totals;
-        runs.push(TradeRun {
-            label: label.into(),
-            particles: (n0, sim.len()),
-            dt: fine_dt,
-            wall_s: wall,
-            wall_per_time: wall / t_end,
-            points,
-            splits: t.splits,
-            merges: t.merges,
-            merge_energy_loss: t.kinetic_energy_lost / kinetic(&end),
-            conservation: (t.max_mass_error, t.max_momentum_error),
-        });
+        runs.push(measure(
+            label,
+            &s,
+            &region_of(&s)?,
+            times,
+            device,
+            &mut progress,
+        )?);
     }
     Ok(runs)
 }

@@ -1,4 +1,4 @@
-//! Validation of the solver against analytic solutions (REFERENCE.md section 2): the
+//! Validation of the solver against analytic solutions (docs/validation.md): the
 //! reverse Poiseuille velocity profile and the Taylor-Green kinetic-energy decay.
 
 use std::path::Path;
@@ -320,4 +320,132 @@ pub fn plot_tgv(path: &Path, results: &[TgvResult]) -> Result<()> {
         },
     )?;
     Ok(())
+}
+
+/// The resolutions and times of a validation run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Plan {
+    /// RPF spacings.
+    pub rpf_dx: Vec<f64>,
+    /// RPF comparison times.
+    pub rpf_times: Vec<f64>,
+    /// Taylor-Green spacings.
+    pub tgv_dx: Vec<f64>,
+    /// Taylor-Green comparison times.
+    pub tgv_times: Vec<f64>,
+}
+
+impl Plan {
+    /// The full validation (about 6 minutes on 2 cores) or, with `quick`, a subset (about
+    /// 15 seconds).
+    pub fn new(quick: bool) -> Self {
+        if quick {
+            Self {
+                rpf_dx: vec![0.05, 0.025],
+                rpf_times: vec![1.0, 2.0],
+                tgv_dx: vec![0.04, 0.02],
+                tgv_times: vec![0.05, 0.5],
+            }
+        } else {
+            Self {
+                rpf_dx: vec![0.05, 0.025, 0.0125],
+                rpf_times: vec![1.0, 2.0, 5.0],
+                tgv_dx: vec![0.04, 0.02, 0.01],
+                tgv_times: vec![0.05, 0.1, 0.5, 1.0],
+            }
+        }
+    }
+}
+
+/// What a validation run measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct Validation {
+    /// The resolutions and times.
+    pub plan: Plan,
+    /// RPF, one entry per spacing.
+    pub rpf: Vec<RpfResult>,
+    /// Taylor-Green, one entry per spacing.
+    pub tgv: Vec<TgvResult>,
+}
+
+/// Runs `plan` on the RPF and Taylor-Green scenes and draws their plots into `out`.
+///
+/// # Errors
+/// A solver failure or a picture that cannot be written.
+pub fn validate(
+    rpf: &Scene,
+    tgv: &Scene,
+    plan: Plan,
+    out: &Path,
+    device: &Device,
+) -> Result<Validation> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let log = |m: &str| tracing::info!("{m}");
+    let rpf_res = validate_rpf(rpf, &plan.rpf_dx, &plan.rpf_times, device, log)?;
+    for r in &rpf_res {
+        plot_rpf(&out.join(format!("rpf_profile_dx{}.png", r.dx)), r)?;
+    }
+    let tgv_res = validate_tgv(tgv, &plan.tgv_dx, &plan.tgv_times, device, log)?;
+    plot_tgv(&out.join("tgv_energy.png"), &tgv_res)?;
+    Ok(Validation {
+        plan,
+        rpf: rpf_res,
+        tgv: tgv_res,
+    })
+}
+
+/// A Markdown table with one row per resolution and one column per time.
+fn markdown_table(
+    times: &[f64],
+    rows: impl Iterator<Item = (f64, usize, f64, f64, Vec<String>)>,
+) -> String {
+    let mut out = String::from("| dx | particles | dt | wall s |");
+    for t in times {
+        out += &format!(" t = {t} |");
+    }
+    out += &format!("\n|---|---|---|---|{}\n", "---|".repeat(times.len()));
+    for (dx, n, dt, wall, cells) in rows {
+        out += &format!("| {dx} | {n} | {dt:.3e} | {wall:.1} |");
+        for c in cells {
+            out += &format!(" {c} |");
+        }
+        out += "\n";
+    }
+    out
+}
+
+impl Validation {
+    /// The two tables as Markdown.
+    pub fn markdown(&self) -> String {
+        let mut report = String::from(
+            "Reverse Poiseuille flow: relative L2 error of u_x(y) in 40 bins (peak SPH vs \
+             analytic)\n\n",
+        );
+        report += &markdown_table(
+            &self.plan.rpf_times,
+            self.rpf.iter().map(|r| {
+                let cells = r.profiles.iter().map(|p| {
+                    format!(
+                        "{:.2}% ({:.3} vs {:.3})",
+                        100.0 * p.rel_l2,
+                        p.peak.0,
+                        p.peak.1
+                    )
+                });
+                (r.dx, r.n, r.dt, r.wall_s, cells.collect())
+            }),
+        );
+        report += "\nTaylor-Green vortex (Re = 100): relative error of the mean kinetic energy\n\n";
+        report += &markdown_table(
+            &self.plan.tgv_times,
+            self.tgv.iter().map(|r| {
+                let cells = r
+                    .rel_error
+                    .iter()
+                    .map(|(_, e)| format!("{:.3}%", 100.0 * e));
+                (r.dx, r.n, r.dt, r.wall_s, cells.collect())
+            }),
+        );
+        report
+    }
 }

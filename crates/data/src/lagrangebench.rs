@@ -18,10 +18,11 @@
 //! - `dt` is the time between *frames*: `dt * write_every`;
 //! - `bounds`, `periodic` are the first `dim` entries of `bounds` and
 //!   `periodic_boundary_conditions`; `connectivity_radius` is `default_connectivity_radius`;
-//! - `external_force` is [`BodyForce::ReversePoiseuille`](mrflow_graphs::BodyForce::ReversePoiseuille) with magnitude
-//!   `g_ext_magnitude` when `case == "RPF"` (LagrangeBench keeps that force in a separate
-//!   `force.py`: `f_x = +g` where `y <= 1`, the box's mid-height, and `-g` above), `None`
-//!   for every other case. `force.py` itself is not read: recent LagrangeBench releases also
+//! - `external_force` is
+//!   [`BodyForce::ReversePoiseuille`](mrflow_graphs::BodyForce::ReversePoiseuille) with
+//!   magnitude `g_ext_magnitude` when `case == "RPF"` (LagrangeBench keeps that force in a
+//!   separate `force.py`: `f_x = +g` where `y <= 1`, the box's mid-height, and `-g` above,
+//!   the convention of [`mrflow_graphs::BodyForce`]), `None` for every other case. `force.py` itself is not read: recent LagrangeBench releases also
 //!   ship one for the dam break (gravity), which therefore reads as `None` here. A key
 //!   `mrflow_external_force` (written by [`write`] for forces LagrangeBench has no `case`
 //!   for) takes precedence;
@@ -41,8 +42,9 @@
 //! stale one when the dataset has no force). Every file is written to a temporary sibling
 //! and renamed into place.
 //!
-//! `metadata.json` is read into [`LagrangeBenchMeta`](crate::lagrangebench::LagrangeBenchMeta) (serde, then [`Validate`](mrflow_io::Validate)): errors
-//! name the file, the key and the value. Numbers are parsed correctly rounded (`serde_json`
+//! `metadata.json` is read into
+//! [`LagrangeBenchMeta`](crate::lagrangebench::LagrangeBenchMeta) (serde, then
+//! [`Validate`](mrflow_io::Validate)): errors name the file, the key and the value. Numbers are parsed correctly rounded (`serde_json`
 //! with its `float_roundtrip` feature; its default parser can be one ulp off), which keeps
 //! `read(write(read(x))) == read(x)` exact.
 
@@ -237,6 +239,14 @@ impl Validate for LagrangeBenchMeta {
         if let Some(f) = self.external_force() {
             f.validate(dim).map_err(|e| e.within(MRFLOW_FORCE_KEY))?;
         }
+        self.validate_stats()
+    }
+}
+
+impl LagrangeBenchMeta {
+    /// The four statistics: all or none, `dim` finite entries each.
+    fn validate_stats(&self) -> Result<(), Invalid> {
+        let dim = self.dim;
         let stats = [
             ("vel_mean", &self.vel_mean),
             ("vel_std", &self.vel_std),

@@ -40,7 +40,7 @@ pub mod tuple;
 
 pub use error::{GraphsError, Slots};
 pub use force::BodyForce;
-pub use geometry::{PeriodicBox, min_image};
+pub use geometry::{PeriodicBox, min_image, min_image_within};
 pub use neighbors::{NeighborList, Radius, SearchMethod, search};
 pub use real::Real;
 pub use tensor::{BoxRows, SCATTER_CHUNK, scatter_add_rows};

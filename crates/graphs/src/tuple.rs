@@ -1,4 +1,4 @@
-//! The padded graph every learned stage works on (seed section 3.3.2).
+//! The padded graph every learned stage works on (Bohaju et al. 2023, sec. 3.3.2).
 //!
 //! A [`GraphsTuple`] holds node fields (position and velocity history with time leading,
 //! mass, resolution, padding mask, targets, and the slots later stages fill: latent,
@@ -117,58 +117,7 @@ impl HostGraph {
         capacity: Capacity,
     ) -> Result<Self, GraphsError> {
         let dim = bx.dim();
-        let Some(first) = samples.first() else {
-            return Err(GraphsError::Input(
-                "a batch needs at least one sample".into(),
-            ));
-        };
-        let t = first.n_frames;
-        if t < 2 {
-            return Err(GraphsError::Input(format!(
-                "a sample needs at least 2 frames of history, got {t}"
-            )));
-        }
-        let has_target = first.target.is_some();
-        let has_force = first.force.is_some();
-        let mut node_offsets = vec![0];
-        for (k, s) in samples.iter().enumerate() {
-            let n = s.particle_type.len();
-            let check = |what: &str, len: usize, want: usize| {
-                if len == want {
-                    Ok(())
-                } else {
-                    Err(GraphsError::Input(format!(
-                        "sample {k}: {what} has {len} values, expected {want} \
-                         ({n} particles, {t} frames, dim {dim})"
-                    )))
-                }
-            };
-            if s.n_frames != t {
-                return Err(GraphsError::Input(format!(
-                    "sample {k} has {} frames, sample 0 has {t}",
-                    s.n_frames
-                )));
-            }
-            if s.target.is_some() != has_target || s.force.is_some() != has_force {
-                return Err(GraphsError::Input(format!(
-                    "sample {k}: every sample of a batch needs the same optional fields"
-                )));
-            }
-            check("positions", s.positions.len(), t * n * dim)?;
-            if let Some(m) = s.mass {
-                check("mass", m.len(), n)?;
-            }
-            if let Some(c) = s.is_coarse {
-                check("is_coarse", c.len(), n)?;
-            }
-            if let Some(x) = s.target {
-                check("target", x.len(), n * dim)?;
-            }
-            if let Some(f) = s.force {
-                check("force", f.len(), n * dim)?;
-            }
-            node_offsets.push(node_offsets[k] + n);
-        }
+        let (t, node_offsets) = check_samples(samples, dim)?;
         let n_node = node_offsets[samples.len()];
         if n_node + 1 > capacity.nodes {
             return Err(GraphsError::Capacity {
@@ -177,6 +126,7 @@ impl HostGraph {
                 capacity: capacity.nodes,
             });
         }
+        let (has_target, has_force) = (samples[0].target.is_some(), samples[0].force.is_some());
         let cap = capacity.nodes;
         let mut g = Self {
             dim,
@@ -198,82 +148,9 @@ impl HostGraph {
             receivers: Vec::new(),
             edge_mask: Vec::new(),
         };
-        let mut a = vec![0.0f64; dim];
-        let mut b = vec![0.0f64; dim];
-        let mut d = vec![0.0f64; dim];
-        for (k, s) in samples.iter().enumerate() {
-            let n = s.particle_type.len();
-            let off = node_offsets[k];
-            for f in 0..t {
-                let src = &s.positions[f * n * dim..(f + 1) * n * dim];
-                let dst = (f * cap + off) * dim;
-                g.position_history[dst..dst + n * dim].copy_from_slice(src);
-            }
-            // velocities v_f = x_{f+1} - x_f (minimum image), f = 0..t-1
-            for f in 0..t - 1 {
-                for i in 0..n {
-                    let p0 = &s.positions[(f * n + i) * dim..(f * n + i + 1) * dim];
-                    let p1 = &s.positions[((f + 1) * n + i) * dim..((f + 1) * n + i + 1) * dim];
-                    widen(p1, &mut a);
-                    widen(p0, &mut b);
-                    bx.displacement(&a, &b, &mut d);
-                    let dst = (f * cap + off + i) * dim;
-                    for (o, x) in g.velocity_history[dst..dst + dim].iter_mut().zip(&d) {
-                        *o = *x as f32;
-                    }
-                }
-            }
-            g.particle_type[off..off + n].copy_from_slice(s.particle_type);
-            match s.mass {
-                Some(m) => g.mass[off..off + n].copy_from_slice(m),
-                None => g.mass[off..off + n].fill(1.0),
-            }
-            if let Some(c) = s.is_coarse {
-                for (o, &x) in g.is_coarse[off..off + n].iter_mut().zip(c) {
-                    *o = if x { 1.0 } else { 0.0 };
-                }
-            }
-            g.node_mask[off..off + n].fill(1.0);
-            let current = &s.positions[(t - 1) * n * dim..t * n * dim];
-            if let (Some(x), Some(tp), Some(ta)) = (
-                s.target,
-                g.target_position.as_mut(),
-                g.target_acceleration.as_mut(),
-            ) {
-                tp[off * dim..(off + n) * dim].copy_from_slice(x);
-                let v_last = &g.velocity_history[((t - 2) * cap + off) * dim..];
-                for i in 0..n {
-                    widen(&x[i * dim..(i + 1) * dim], &mut a);
-                    widen(&current[i * dim..(i + 1) * dim], &mut b);
-                    bx.displacement(&a, &b, &mut d);
-                    for ax in 0..dim {
-                        ta[(off + i) * dim + ax] = (d[ax] - v_last[i * dim + ax] as f64) as f32;
-                    }
-                }
-            }
-            if let (Some(fs), Some(fd)) = (s.force, g.force.as_mut()) {
-                fd[off * dim..(off + n) * dim].copy_from_slice(fs);
-            }
-            let current64: Vec<f64> = current.iter().map(|&x| x as f64).collect();
-            let list = search(
-                &current64,
-                Radius::Uniform(radius),
-                bx,
-                SearchMethod::CellList,
-                false,
-            )?;
-            let needed = g.senders.len() + list.n_edges();
-            if needed > capacity.edges {
-                return Err(GraphsError::Capacity {
-                    what: Slots::Edges,
-                    needed,
-                    capacity: capacity.edges,
-                });
-            }
-            g.senders
-                .extend(list.senders.iter().map(|&s| (s as usize + off) as i32));
-            g.receivers
-                .extend(list.receivers().iter().map(|&r| (r as usize + off) as i32));
+        for (s, &off) in samples.iter().zip(&node_offsets) {
+            g.fill_nodes(s, off, bx);
+            g.add_edges(s, off, bx, radius)?;
         }
         g.n_edge = g.senders.len();
         // padding edges: from and to the first padding node
@@ -283,6 +160,102 @@ impl HostGraph {
         g.edge_mask = vec![0.0; capacity.edges];
         g.edge_mask[..g.n_edge].fill(1.0);
         Ok(g)
+    }
+
+    /// The node rows of sample `s` from slot `off`: position and velocity history
+    /// (minimum image), type, mass, coarse flag, mask, target and force.
+    fn fill_nodes(&mut self, s: &GraphSample<'_>, off: usize, bx: &PeriodicBox) {
+        let (dim, t, cap) = (self.dim, self.n_frames, self.capacity.nodes);
+        let n = s.particle_type.len();
+        for f in 0..t {
+            let src = &s.positions[f * n * dim..(f + 1) * n * dim];
+            let dst = (f * cap + off) * dim;
+            self.position_history[dst..dst + n * dim].copy_from_slice(src);
+        }
+        // velocities v_f = x_{f+1} - x_f (minimum image), f = 0..t-1
+        let mut d = vec![0.0f64; dim];
+        for f in 0..t - 1 {
+            for i in 0..n {
+                let p0 = &s.positions[(f * n + i) * dim..(f * n + i + 1) * dim];
+                let p1 = &s.positions[((f + 1) * n + i) * dim..((f + 1) * n + i + 1) * dim];
+                displacement(bx, p1, p0, &mut d);
+                let dst = (f * cap + off + i) * dim;
+                for (o, x) in self.velocity_history[dst..dst + dim].iter_mut().zip(&d) {
+                    *o = *x as f32;
+                }
+            }
+        }
+        self.particle_type[off..off + n].copy_from_slice(s.particle_type);
+        match s.mass {
+            Some(m) => self.mass[off..off + n].copy_from_slice(m),
+            None => self.mass[off..off + n].fill(1.0),
+        }
+        if let Some(c) = s.is_coarse {
+            for (o, &x) in self.is_coarse[off..off + n].iter_mut().zip(c) {
+                *o = if x { 1.0 } else { 0.0 };
+            }
+        }
+        self.node_mask[off..off + n].fill(1.0);
+        let current = &s.positions[(t - 1) * n * dim..t * n * dim];
+        if let (Some(x), Some(tp), Some(ta)) = (
+            s.target,
+            self.target_position.as_mut(),
+            self.target_acceleration.as_mut(),
+        ) {
+            tp[off * dim..(off + n) * dim].copy_from_slice(x);
+            let v_last = &self.velocity_history[((t - 2) * cap + off) * dim..];
+            for i in 0..n {
+                displacement(
+                    bx,
+                    &x[i * dim..(i + 1) * dim],
+                    &current[i * dim..(i + 1) * dim],
+                    &mut d,
+                );
+                for ax in 0..dim {
+                    ta[(off + i) * dim + ax] = (d[ax] - v_last[i * dim + ax] as f64) as f32;
+                }
+            }
+        }
+        if let (Some(fs), Some(fd)) = (s.force, self.force.as_mut()) {
+            fd[off * dim..(off + n) * dim].copy_from_slice(fs);
+        }
+    }
+
+    /// The edges of sample `s` (radius search on its current frame), shifted to its node
+    /// slots from `off`.
+    fn add_edges(
+        &mut self,
+        s: &GraphSample<'_>,
+        off: usize,
+        bx: &PeriodicBox,
+        radius: f64,
+    ) -> Result<(), GraphsError> {
+        let (dim, t) = (self.dim, self.n_frames);
+        let n = s.particle_type.len();
+        let current: Vec<f64> = s.positions[(t - 1) * n * dim..t * n * dim]
+            .iter()
+            .map(|&x| x as f64)
+            .collect();
+        let list = search(
+            &current,
+            Radius::Uniform(radius),
+            bx,
+            SearchMethod::CellList,
+            false,
+        )?;
+        let needed = self.senders.len() + list.n_edges();
+        if needed > self.capacity.edges {
+            return Err(GraphsError::Capacity {
+                what: Slots::Edges,
+                needed,
+                capacity: self.capacity.edges,
+            });
+        }
+        self.senders
+            .extend(list.senders.iter().map(|&s| (s as usize + off) as i32));
+        self.receivers
+            .extend(list.receivers().iter().map(|&r| (r as usize + off) as i32));
+        Ok(())
     }
 
     /// Uploads the arrays to `device`.
@@ -332,7 +305,74 @@ fn widen(x: &[f32], out: &mut [f64]) {
     }
 }
 
-/// A padded graph on a device (seed section 3.3.2). Node tensors have `nodes = capacity`
+/// The frame count and node offsets of a batch, after checking every sample against the
+/// first (same frames, same optional fields, array lengths that fit).
+fn check_samples(
+    samples: &[GraphSample<'_>],
+    dim: usize,
+) -> Result<(usize, Vec<usize>), GraphsError> {
+    let Some(first) = samples.first() else {
+        return Err(GraphsError::Input(
+            "a batch needs at least one sample".into(),
+        ));
+    };
+    let t = first.n_frames;
+    if t < 2 {
+        return Err(GraphsError::Input(format!(
+            "a sample needs at least 2 frames of history, got {t}"
+        )));
+    }
+    let (has_target, has_force) = (first.target.is_some(), first.force.is_some());
+    let mut node_offsets = vec![0];
+    for (k, s) in samples.iter().enumerate() {
+        let n = s.particle_type.len();
+        let check = |what: &str, len: usize, want: usize| {
+            if len == want {
+                Ok(())
+            } else {
+                Err(GraphsError::Input(format!(
+                    "sample {k}: {what} has {len} values, expected {want} \
+                     ({n} particles, {t} frames, dim {dim})"
+                )))
+            }
+        };
+        if s.n_frames != t {
+            return Err(GraphsError::Input(format!(
+                "sample {k} has {} frames, sample 0 has {t}",
+                s.n_frames
+            )));
+        }
+        if s.target.is_some() != has_target || s.force.is_some() != has_force {
+            return Err(GraphsError::Input(format!(
+                "sample {k}: every sample of a batch needs the same optional fields"
+            )));
+        }
+        check("positions", s.positions.len(), t * n * dim)?;
+        for (what, len, want) in [
+            ("mass", s.mass.map(<[f32]>::len), n),
+            ("is_coarse", s.is_coarse.map(<[bool]>::len), n),
+            ("target", s.target.map(<[f32]>::len), n * dim),
+            ("force", s.force.map(<[f32]>::len), n * dim),
+        ] {
+            if let Some(len) = len {
+                check(what, len, want)?;
+            }
+        }
+        node_offsets.push(node_offsets[k] + n);
+    }
+    Ok((t, node_offsets))
+}
+
+/// `to - from` (f32 points) with the minimum image of `bx`, in f64, into `out`.
+fn displacement(bx: &PeriodicBox, to: &[f32], from: &[f32], out: &mut [f64]) {
+    let (mut a, mut b) = ([0.0f64; 3], [0.0f64; 3]);
+    let dim = bx.dim();
+    widen(to, &mut a[..dim]);
+    widen(from, &mut b[..dim]);
+    bx.displacement(&a[..dim], &b[..dim], out);
+}
+
+/// A padded graph on a device (Bohaju et al. 2023, sec. 3.3.2). Node tensors have `nodes = capacity`
 /// rows; the first `n_node` are real.
 #[derive(Clone, Debug)]
 pub struct GraphsTuple {

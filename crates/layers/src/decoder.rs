@@ -6,8 +6,17 @@ use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::gaussian::cholesky_len;
-use crate::gns::GnsOutput;
 use crate::mlp::{Mlp, MlpConfig};
+
+/// What the network predicts for every node (the decoder's output).
+#[derive(Debug, Clone)]
+pub struct GnsOutput {
+    /// The mean prediction (normalised acceleration): `[n_node, dim]`.
+    pub mean: Tensor<2>,
+    /// For a Gaussian decoder, the raw Cholesky entries `[n_node, dim (dim + 1) / 2]` (see
+    /// [`crate::gaussian`] for the layout and [`crate::gaussian_nll`] for the loss).
+    pub cholesky: Option<Tensor<2>>,
+}
 
 /// What the decoder predicts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]

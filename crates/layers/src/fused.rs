@@ -28,7 +28,8 @@ use burn::nn::{LayerNorm, Linear};
 use burn::tensor::{Device, Tensor, TensorData};
 use rayon::prelude::*;
 
-use crate::gns::{Gns, GnsOutput};
+use crate::decoder::GnsOutput;
+use crate::gns::Gns;
 use crate::mlp::{LAYER_NORM_EPSILON, Mlp};
 
 /// Incoming edges a chunk aims at (a chunk has at least one node, so a node with more edges

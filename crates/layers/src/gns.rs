@@ -5,7 +5,7 @@ use burn::module::Module;
 use burn::tensor::{Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 
-use crate::decoder::{Decoder, DecoderKind};
+use crate::decoder::{Decoder, DecoderKind, GnsOutput};
 use crate::encoder::Encoder;
 use crate::error::LayersError;
 use crate::processor::{Processor, WeightMode};
@@ -79,16 +79,6 @@ impl GnsConfig {
             + mean.num_params()
             + cholesky.map_or(0, |c| c.num_params())
     }
-}
-
-/// What a [`Gns`] predicts for every node.
-#[derive(Debug, Clone)]
-pub struct GnsOutput {
-    /// The mean prediction (normalised acceleration): `[n_node, dim]`.
-    pub mean: Tensor<2>,
-    /// For a Gaussian decoder, the raw Cholesky entries `[n_node, dim (dim + 1) / 2]` (see
-    /// [`crate::gaussian`] for the layout and [`crate::gaussian_nll`] for the loss).
-    pub cholesky: Option<Tensor<2>>,
 }
 
 /// Encoder, processor and decoder; built by [`GnsConfig::init`].

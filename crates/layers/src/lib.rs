@@ -66,14 +66,14 @@ pub mod processor;
 mod testing;
 
 pub use aggregate::{AGGREGATE_CHUNK, aggregate};
-pub use decoder::{Decoder, DecoderKind};
+pub use decoder::{Decoder, DecoderKind, GnsOutput};
 pub use encoder::Encoder;
 pub use error::LayersError;
 pub use fused::FusedGns;
 pub use gaussian::{
     DIAGONAL_FLOOR, cholesky_factor, cholesky_len, covariance, gaussian_nll, gaussian_nll_per_node,
 };
-pub use gns::{Gns, GnsConfig, GnsOutput};
+pub use gns::{Gns, GnsConfig};
 pub use loss::{masked_mean, masked_mse};
 pub use mlp::{Mlp, MlpConfig};
 pub use processor::{InteractionLayer, Processor, WeightMode};

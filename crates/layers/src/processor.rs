@@ -8,7 +8,7 @@
 //! The first layer of `MLP_e` is split into three blocks and the node blocks are applied
 //! before the gather: `W [e; h_s; h_r] = W_e e + (W_s h)[senders] + (W_r h)[receivers]`. The
 //! two node projections run on `n_node` rows instead of `n_edge`, and there is no
-//! `Tensor::cat` (shared/BURN.md section 2: 1.4x faster on flex). `MLP_n` is split the same
+//! `Tensor::cat` (docs/build.md: 1.4x faster on flex). `MLP_n` is split the same
 //! way into `W_h h + W_a agg`.
 
 use burn::module::Module;

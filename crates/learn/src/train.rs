@@ -212,6 +212,61 @@ impl Interval {
     }
 }
 
+/// The run directory and schedule of a training loop, for its bookkeeping.
+struct Books<'a, O> {
+    objective: &'a O,
+    cfg: &'a RunConfig,
+    run: RunDir,
+    /// The device validation runs on (autodiff off).
+    device: &'a Device,
+    /// Wall time of earlier invocations, and the start of this one.
+    wall: (f64, Instant),
+}
+
+impl<O: Objective> Books<'_, O> {
+    /// Logs the loss interval and validates when the schedule says so; `last` is the last
+    /// step of this invocation.
+    fn after_step(
+        &self,
+        model: &O::Model,
+        (step, lr, last): (u64, f64, bool),
+        interval: &mut Interval,
+        monitor: &mut dyn Monitor,
+    ) -> Result<(), LearnError> {
+        let s = &self.cfg.schedule;
+        if step.is_multiple_of(s.log_every) || last {
+            let line = interval.close(step, lr);
+            self.run.append_metric(&line)?;
+            monitor.logged(&line);
+        }
+        if s.validate_every > 0
+            && step.is_multiple_of(s.validate_every)
+            && let Some(line) = self.objective.validate(model, step, self.device)?
+        {
+            self.run.append_metric(&line)?;
+            monitor.logged(&line);
+        }
+        Ok(())
+    }
+
+    /// Saves the model and optimiser at `step`.
+    fn checkpoint(
+        &self,
+        model: &O::Model,
+        optim: &ModuleOptimizer,
+        step: u64,
+        monitor: &mut dyn Monitor,
+    ) -> Result<(), LearnError> {
+        let state = State {
+            step,
+            wall_s: self.wall.0 + self.wall.1.elapsed().as_secs_f64(),
+        };
+        self.run.save_checkpoint(model, optim, &state)?;
+        monitor.checkpoint(&self.run, step);
+        Ok(())
+    }
+}
+
 /// Minimises `objective` over the batches of `source` with the optimiser and schedule of
 /// `cfg`, in the run directory `opts.run` (created by the caller, with its
 /// `config.yaml`), from its last checkpoint when there is one.
@@ -225,15 +280,20 @@ pub fn fit<O: Objective>(
     opts: &TrainOptions,
     monitor: &mut dyn Monitor,
 ) -> Result<TrainSummary, LearnError> {
-    let run = RunDir::new(opts.run);
     let device = opts.device.clone().autodiff();
+    let run = RunDir::new(opts.run);
     let (mut model, mut optim, state) = start_state(objective, cfg, &run, &device)?;
+    let books = Books {
+        objective,
+        cfg,
+        run,
+        device: opts.device,
+        wall: (state.wall_s, Instant::now()),
+    };
     let (start, end) = (state.step, cfg.schedule.steps);
     let stop_at = opts.max_steps.map_or(end, |m| (start + m).min(end));
     let mut loader = Loader::spawn(source, start..stop_at, cfg.data.prefetch);
     monitor.start(start, end);
-    let t0 = Instant::now();
-    let wall = |t0: &Instant| state.wall_s + t0.elapsed().as_secs_f64();
     let mut interval = Interval::new();
     let mut step = start;
     let mut interrupted = false;
@@ -251,11 +311,8 @@ pub fn fit<O: Objective>(
         let loss = objective.loss(&model, &g);
         let value = f64::from(loss.clone().into_scalar::<f32>());
         if !value.is_finite() {
-            return Err(LearnError::Loss {
-                step,
-                value,
-                run: opts.run.to_path_buf(),
-            });
+            let run = opts.run.to_path_buf();
+            return Err(LearnError::Loss { step, value, run });
         }
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         let lr = cfg.optimizer.lr_at(step);
@@ -263,36 +320,15 @@ pub fn fit<O: Objective>(
         step += 1;
         (interval.sum, interval.steps) = (interval.sum + value, interval.steps + 1);
         monitor.step(step);
-        let s = &cfg.schedule;
-        if step.is_multiple_of(s.log_every) || step == stop_at {
-            let line = interval.close(step, lr);
-            run.append_metric(&line)?;
-            monitor.logged(&line);
-        }
-        if s.validate_every > 0
-            && step.is_multiple_of(s.validate_every)
-            && let Some(line) = objective.validate(&model, step, opts.device)?
-        {
-            run.append_metric(&line)?;
-            monitor.logged(&line);
-        }
-        if step.is_multiple_of(s.checkpoint_every) || step == stop_at {
-            let state = State {
-                step,
-                wall_s: wall(&t0),
-            };
-            run.save_checkpoint(&model, &optim, &state)?;
-            monitor.checkpoint(&run, step);
+        let last = step == stop_at;
+        books.after_step(&model, (step, lr, last), &mut interval, monitor)?;
+        if step.is_multiple_of(cfg.schedule.checkpoint_every) || last {
+            books.checkpoint(&model, &optim, step, monitor)?;
         }
     }
     drop(loader);
     if interrupted && step > start {
-        let state = State {
-            step,
-            wall_s: wall(&t0),
-        };
-        run.save_checkpoint(&model, &optim, &state)?;
-        monitor.checkpoint(&run, step);
+        books.checkpoint(&model, &optim, step, monitor)?;
     }
     monitor.finish();
     Ok(TrainSummary {
@@ -300,6 +336,6 @@ pub fn fit<O: Objective>(
         interrupted: interrupted || step < end,
         first_loss: interval.first,
         last_loss: interval.last,
-        steps_per_second: (step - start) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+        steps_per_second: (step - start) as f64 / books.wall.1.elapsed().as_secs_f64().max(1e-9),
     })
 }

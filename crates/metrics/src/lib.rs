@@ -6,7 +6,8 @@
 //! (`lagrangebench/evaluate/metrics.py`), which produced the published numbers quoted in
 //! `docs/published.md` (LagrangeBench). A rollout is `[T, N, dim]`, row-major, and its frame 0 is
 //! the first *predicted* frame (the input window is not part of it), as in LagrangeBench.
-//! All displacements are minimum-image displacements in the box ([`PeriodicBox`](mrflow_graphs::PeriodicBox)), which is
+//! All displacements are minimum-image displacements in the box
+//! ([`PeriodicBox`](mrflow_graphs::PeriodicBox)), which is
 //! what LagrangeBench's `dist_fn` (jax-md `space.periodic`) computes. Masked-out particles
 //! (padding, empty slots) take no part in any metric; `N_v` below is the number of valid ones.
 //!

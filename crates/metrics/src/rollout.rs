@@ -85,20 +85,115 @@ fn mean(values: &[f64]) -> Option<f64> {
     (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
 }
 
-/// All metrics of a predicted rollout `pred` against the true `target`, both `[T, N, dim]`
-/// flat (`dim = bx.dim()`, `N = n_particles`), frame 0 the first predicted frame. `mask`
-/// (length `N`) excludes padding, `masses` (length `N`) enter the kinetic energy (unit
-/// without). Errors on inconsistent lengths or settings.
-pub fn rollout_metrics(
+/// A predicted and a true rollout, frame by frame.
+struct Pair<'a> {
+    pred: &'a [f32],
+    target: &'a [f32],
+    frame: usize,
+    bx: &'a PeriodicBox,
+    mask: Option<&'a [bool]>,
+}
+
+impl Pair<'_> {
+    fn pred(&self, t: usize) -> &[f32] {
+        &self.pred[t * self.frame..(t + 1) * self.frame]
+    }
+
+    fn target(&self, t: usize) -> &[f32] {
+        &self.target[t * self.frame..(t + 1) * self.frame]
+    }
+
+    /// Kinetic energies of the predicted and the true frames `k` (velocities from `k` to
+    /// `k + 1`), and the mean squared difference.
+    fn kinetic(
+        &self,
+        steps: &[usize],
+        frame_dt: f64,
+        masses: Option<&[f64]>,
+    ) -> Result<Kinetic, MetricsError> {
+        let frame = self.frame;
+        let ekin = |all: &[f32], k: usize| {
+            let f = |t: usize| &all[t * frame..(t + 1) * frame];
+            kinetic_energy(f(k), f(k + 1), frame_dt, self.bx, self.mask, masses)
+        };
+        let pred = steps
+            .iter()
+            .map(|&k| ekin(self.pred, k))
+            .collect::<Result<Vec<_>, _>>()?;
+        let truth = steps
+            .iter()
+            .map(|&k| ekin(self.target, k))
+            .collect::<Result<Vec<_>, _>>()?;
+        let sq_err: Vec<f64> = pred
+            .iter()
+            .zip(&truth)
+            .map(|(p, t)| (p - t) * (p - t))
+            .collect();
+        Ok(Kinetic {
+            mse: mean(&sq_err),
+            pred,
+            truth,
+        })
+    }
+
+    /// The Sinkhorn divergence at frames `steps` (NaN where the prediction is not finite):
+    /// divergences, epsilons, iterations, and whether every solve converged.
+    fn sinkhorn(
+        &self,
+        steps: &[usize],
+        options: &SinkhornOptions,
+    ) -> Result<Sinkhorns, MetricsError> {
+        let dim = self.bx.dim();
+        let mut out = Sinkhorns {
+            converged: true,
+            ..Default::default()
+        };
+        for &k in steps {
+            let x = masked_positions(self.pred(k), dim, self.mask)?;
+            let y = masked_positions(self.target(k), dim, self.mask)?;
+            if x.iter().any(|p| !p.is_finite()) {
+                out.divergence.push(f64::NAN);
+                out.epsilon.push(f64::NAN);
+                out.iterations.push([0; 3]);
+                out.converged = false;
+                continue;
+            }
+            let s = sinkhorn_divergence(&x, &y, self.bx, options)?;
+            out.divergence.push(s.divergence);
+            out.epsilon.push(s.epsilon);
+            out.iterations.push(s.iterations);
+            out.converged &= s.converged;
+        }
+        Ok(out)
+    }
+}
+
+/// Kinetic energies of several predicted and true frames, and their mean squared error.
+struct Kinetic {
+    pred: Vec<f64>,
+    truth: Vec<f64>,
+    mse: Option<f64>,
+}
+
+/// Sinkhorn divergences of several frames.
+#[derive(Default)]
+struct Sinkhorns {
+    divergence: Vec<f64>,
+    epsilon: Vec<f64>,
+    iterations: Vec<[usize; 3]>,
+    converged: bool,
+}
+
+/// The inputs of [`rollout_metrics`] fit together; the number of valid particles.
+fn check(
     pred: &[f32],
     target: &[f32],
     n_particles: usize,
-    bx: &PeriodicBox,
+    dim: usize,
     mask: Option<&[bool]>,
     masses: Option<&[f64]>,
     config: &RolloutMetricsConfig,
-) -> Result<RolloutMetrics, MetricsError> {
-    let dim = bx.dim();
+) -> Result<usize, MetricsError> {
     let frame = n_particles * dim;
     ensure!(
         pred.len() == target.len(),
@@ -123,68 +218,50 @@ pub fn rollout_metrics(
     if let Some(s) = &config.sinkhorn {
         s.check()?;
     }
-    let steps = pred.len() / frame;
-    let pf = |t: usize| &pred[t * frame..(t + 1) * frame];
-    let tf = |t: usize| &target[t * frame..(t + 1) * frame];
+    Ok(particles)
+}
 
+/// All metrics of a predicted rollout `pred` against the true `target`, both `[T, N, dim]`
+/// flat (`dim = bx.dim()`, `N = n_particles`), frame 0 the first predicted frame. `mask`
+/// (length `N`) excludes padding, `masses` (length `N`) enter the kinetic energy (unit
+/// without).
+///
+/// # Errors
+/// Inconsistent lengths or settings.
+pub fn rollout_metrics(
+    pred: &[f32],
+    target: &[f32],
+    n_particles: usize,
+    bx: &PeriodicBox,
+    mask: Option<&[bool]>,
+    masses: Option<&[f64]>,
+    config: &RolloutMetricsConfig,
+) -> Result<RolloutMetrics, MetricsError> {
+    let dim = bx.dim();
+    let particles = check(pred, target, n_particles, dim, mask, masses, config)?;
+    let pair = Pair {
+        pred,
+        target,
+        frame: n_particles * dim,
+        bx,
+        mask,
+    };
+    let steps = pred.len() / pair.frame;
     let mse_per_step = (0..steps)
-        .map(|t| position_mse(pf(t), tf(t), bx, mask))
+        .map(|t| position_mse(pair.pred(t), pair.target(t), bx, mask))
         .collect::<Result<Vec<_>, MetricsError>>()?;
     let horizon = |n: usize| (steps >= n).then(|| mse_per_step[..n].iter().sum::<f64>() / n as f64);
     let (mse5, mse20) = (horizon(MSE_HORIZON_SHORT), horizon(MSE_HORIZON_LONG));
     let mse_all = mse_per_step.iter().sum::<f64>() / steps as f64;
-
     let metric_steps: Vec<usize> = (0..steps - 1).step_by(config.stride).collect();
-    let mut ekin_pred = Vec::with_capacity(metric_steps.len());
-    let mut ekin_true = Vec::with_capacity(metric_steps.len());
-    for &k in &metric_steps {
-        ekin_pred.push(kinetic_energy(
-            pf(k),
-            pf(k + 1),
-            config.frame_dt,
-            bx,
-            mask,
-            masses,
-        )?);
-        ekin_true.push(kinetic_energy(
-            tf(k),
-            tf(k + 1),
-            config.frame_dt,
-            bx,
-            mask,
-            masses,
-        )?);
-    }
-    let sq_err: Vec<f64> = ekin_pred
-        .iter()
-        .zip(&ekin_true)
-        .map(|(p, t)| (p - t) * (p - t))
-        .collect();
-    let ekin_mse = mean(&sq_err);
-
-    let mut sinkhorn_per_step = Vec::new();
-    let mut sinkhorn_epsilon = Vec::new();
-    let mut sinkhorn_iterations = Vec::new();
-    let mut sinkhorn_converged = true;
-    if let Some(options) = &config.sinkhorn {
-        for &k in &metric_steps {
-            let x = masked_positions(pf(k), dim, mask)?;
-            let y = masked_positions(tf(k), dim, mask)?;
-            if x.iter().any(|p| !p.is_finite()) {
-                sinkhorn_per_step.push(f64::NAN);
-                sinkhorn_epsilon.push(f64::NAN);
-                sinkhorn_iterations.push([0; 3]);
-                sinkhorn_converged = false;
-                continue;
-            }
-            let s = sinkhorn_divergence(&x, &y, bx, options)?;
-            sinkhorn_per_step.push(s.divergence);
-            sinkhorn_epsilon.push(s.epsilon);
-            sinkhorn_iterations.push(s.iterations);
-            sinkhorn_converged &= s.converged;
-        }
-    }
-    let sinkhorn_mean = mean(&sinkhorn_per_step);
+    let ekin = pair.kinetic(&metric_steps, config.frame_dt, masses)?;
+    let sinkhorn = match &config.sinkhorn {
+        Some(options) => pair.sinkhorn(&metric_steps, options)?,
+        None => Sinkhorns {
+            converged: true,
+            ..Default::default()
+        },
+    };
     Ok(RolloutMetrics {
         steps,
         particles,
@@ -193,14 +270,14 @@ pub fn rollout_metrics(
         mse20,
         mse_all,
         metric_steps,
-        ekin_pred,
-        ekin_true,
-        ekin_mse,
-        sinkhorn_per_step,
-        sinkhorn_mean,
-        sinkhorn_epsilon,
-        sinkhorn_iterations,
-        sinkhorn_converged,
+        ekin_pred: ekin.pred,
+        ekin_true: ekin.truth,
+        ekin_mse: ekin.mse,
+        sinkhorn_mean: mean(&sinkhorn.divergence),
+        sinkhorn_per_step: sinkhorn.divergence,
+        sinkhorn_epsilon: sinkhorn.epsilon,
+        sinkhorn_iterations: sinkhorn.iterations,
+        sinkhorn_converged: sinkhorn.converged,
     })
 }
 

@@ -3,8 +3,8 @@
 //! the learned model alike.
 //!
 //! - [`region`]: the fine region as a union of boxes, bands and spheres in a periodic box;
-//!   the signed distance to its interface and the coarse score of seed eq. (3).
-//! - [`assign`]: on the host, a [`Plan`] of merges (seed Algorithm 2) and splits
+//!   the signed distance to its interface and the coarse score of eq. (3) of Bohaju et al. 2023.
+//! - [`assign`]: on the host, a [`Plan`] of merges (Bohaju et al. 2023, Algorithm 2) and splits
 //!   (Algorithm 1) with a fixed number of slots each, padding where there is less real
 //!   work, and a report of underflow, overflow and missing node capacity.
 //! - [`apply`]: on any Burn device, the plan as differentiable tensor operations on node

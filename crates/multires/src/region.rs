@@ -1,6 +1,6 @@
 //! Resolution regions: where particles should be fine, as a union of boxes, bands and
 //! spheres (discs in 2D), in a box that may be periodic along any axis; everywhere else is
-//! coarse. The signed distance to the interface gives the coarse score (seed eq. 3) and
+//! coarse. The signed distance to the interface gives the coarse score (Bohaju et al. 2023, eq. 3) and
 //! the depth that orders splits and merges.
 
 use mrflow_graphs::PeriodicBox;
@@ -221,10 +221,10 @@ impl Region {
     }
 }
 
-/// Coarse score of seed eq. (3): `sigmoid(f d / width)` with `f = +1` in the coarse
+/// Coarse score of eq. (3) of Bohaju et al. 2023: `sigmoid(f d / width)` with `f = +1` in the coarse
 /// region and `-1` in the fine one and `d` the distance to the nearest interface, i.e.
 /// `sigmoid(-depth / width)`: above 1/2 exactly in the coarse region. `width` sets how
-/// fast the score saturates (a length; the seed's is implicitly 1).
+/// fast the score saturates (a length; implicitly 1 in Bohaju et al. 2023).
 pub fn coarse_score(depth: f64, width: f64) -> f64 {
     let z = -depth / width;
     if z >= 0.0 {

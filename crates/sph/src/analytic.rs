@@ -1,4 +1,4 @@
-//! Analytic solutions used to validate the solver (REFERENCE.md section 2).
+//! Analytic solutions used to validate the solver (docs/validation.md).
 
 use std::f64::consts::PI;
 
@@ -57,7 +57,7 @@ mod tests {
 
     #[test]
     fn rpf_series_matches_reference_values() {
-        // REFERENCE.md: u(0.5) = 0.100, 0.463, 0.769, 1.071, 1.241, 1.25 at
+        // docs/validation.md: u(0.5) = 0.100, 0.463, 0.769, 1.071, 1.241, 1.25 at
         // t = 0.1, 0.5, 1, 2, 5, inf; u(0.25) = 0.0978, 0.380, 0.598, 0.811, 0.931, 0.9375.
         let u = |y, t| reverse_poiseuille_ux(y, t, 1.0, 0.1, 1.0);
         for (t, a, b) in [
@@ -77,7 +77,7 @@ mod tests {
 
     #[test]
     fn rpf_closed_form_equals_the_raw_series() {
-        // the series of REFERENCE.md summed term by term (2e5 odd terms, error ~1e-11)
+        // the series of docs/validation.md summed term by term (2e5 odd terms, error ~1e-11)
         let raw = |y: f64, t: f64| -> f64 {
             (0..200_000)
                 .map(|k| (2 * k + 1) as f64)

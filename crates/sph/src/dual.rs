@@ -15,7 +15,6 @@ use burn::tensor::{DType, Device, Tensor, TensorData};
 use mrflow_graphs::{NeighborList, PeriodicBox, Radius, SearchMethod, search};
 use mrflow_multires::apply::{Nodes, PlanTensors, apply};
 use mrflow_multires::{AssignParams, Capacity, NodeView, PlanReport, Region, plan};
-use serde::{Deserialize, Serialize};
 
 use crate::SphError;
 use crate::engine::StepStats;
@@ -25,29 +24,11 @@ use crate::kernel::quintic::SUPPORT;
 use crate::particles::{initial_velocity, jitter};
 use crate::physics::Physics;
 use crate::scene::{MultiResolution, Scene};
+pub use crate::solver::PassTotals;
 use crate::solver::{
     self, COARSE, Counters, EMPTY, FINE, Frame, Snapshot, Solver, first_non_finite,
 };
 use crate::verlet::VerletList;
-
-/// What the split/merge passes did since the start.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct PassTotals {
-    /// Passes run.
-    pub passes: u64,
-    /// Merges applied.
-    pub merges: u64,
-    /// Splits applied.
-    pub splits: u64,
-    /// Kinetic energy removed by merges (`1/2 sum m |v - v_c|^2`, summed).
-    pub kinetic_energy_lost: f64,
-    /// Largest relative change of the total mass in one pass.
-    pub max_mass_error: f64,
-    /// Largest change of a momentum component in one pass, relative to `M max|v|`.
-    pub max_momentum_error: f64,
-    /// Work left for later passes because the slots were full (summed over passes).
-    pub deferred: u64,
-}
 
 /// The live particles in slot order.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -29,7 +29,7 @@ pub enum SphError {
         /// `position` or `velocity`.
         quantity: &'static str,
     },
-    /// The time step violates the stability bound of seed eq. (17).
+    /// The time step violates the stability bound of eq. (17) of Bohaju et al. 2023.
     #[error(
         "time step dt = {dt:e} exceeds the {limiter} bound {bound:.4e} at step {step} \
          (t = {time}): {hint}"

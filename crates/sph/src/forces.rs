@@ -10,7 +10,7 @@
 //! the dual-resolution one; the single-resolution fused engine and the dual-resolution
 //! solver both call [`evaluate`](crate::forces::evaluate).
 
-use mrflow_graphs::{NeighborList, Real, min_image};
+use mrflow_graphs::{NeighborList, Real, min_image_within};
 use rayon::prelude::*;
 
 use crate::kernel::QuinticKernel;
@@ -156,6 +156,7 @@ pub struct Forces<T> {
 struct Pairs<'a, T, const D: usize> {
     pos: &'a [T],
     lengths: [T; D],
+    quarters: [T; D],
     periodic: [bool; D],
 }
 
@@ -165,6 +166,7 @@ impl<'a, T: Real, const D: usize> Pairs<'a, T, D> {
         Self {
             pos,
             lengths: std::array::from_fn(|k| T::of(g.lengths()[k])),
+            quarters: std::array::from_fn(|k| T::QUARTER * T::of(g.lengths()[k])),
             periodic: std::array::from_fn(|k| g.periodic()[k]),
         }
     }
@@ -175,9 +177,10 @@ impl<'a, T: Real, const D: usize> Pairs<'a, T, D> {
         let mut d = [T::zero(); D];
         let mut r2 = T::zero();
         for (k, dk) in d.iter_mut().enumerate() {
-            let x = min_image(
+            let x = min_image_within(
                 self.pos[i * D + k] - self.pos[j * D + k],
                 self.lengths[k],
+                self.quarters[k],
                 self.periodic[k],
             );
             *dk = x;

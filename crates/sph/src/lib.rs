@@ -67,8 +67,10 @@ pub mod physics;
 pub mod scene;
 /// The single-resolution driver.
 pub mod simulation;
-/// One interface for both drivers: frames, snapshots, start and restore.
+/// One interface for both drivers: frames, snapshots, the clock.
 pub mod solver;
+/// The solver a scene needs, started or restored.
+pub mod start;
 /// Verlet neighbour list.
 pub mod verlet;
 
@@ -78,4 +80,5 @@ pub use particles::Particles;
 pub use physics::{Limiter, Physics, TaitEos, TimeStepBound};
 pub use scene::{EngineKind, Precision, Scene};
 pub use simulation::Simulation;
-pub use solver::{Frame, Snapshot, Solver, restore, start};
+pub use solver::{Frame, Snapshot, Solver};
+pub use start::{restore, start};

@@ -108,7 +108,7 @@ impl Physics {
         self.viscosity / self.eos.rho0
     }
 
-    /// The time-step bound of seed eq. (17) for the current maximum speed and acceleration.
+    /// The time-step bound of eq. (17) of Bohaju et al. 2023 for the current maximum speed and acceleration.
     pub fn time_step_bound(&self, max_speed: f64, max_accel: f64) -> TimeStepBound {
         let h = self.kernel.h;
         let acoustic = 0.25 * h / (self.sound_speed + max_speed);

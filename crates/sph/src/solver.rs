@@ -7,15 +7,12 @@
 //! or merge. A [`Frame`] is the slots at one time, a [`Snapshot`] everything needed to
 //! continue a run bit for bit.
 
-use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 use crate::SphError;
-use crate::dual::{DualSimulation, PassTotals};
 use crate::engine::StepStats;
 use crate::physics::Physics;
 use crate::scene::Scene;
-use crate::simulation::Simulation;
 
 /// The kind of an empty node slot.
 pub const EMPTY: i32 = -1;
@@ -54,6 +51,45 @@ impl Frame {
     pub fn live(&self) -> Vec<bool> {
         self.kind.iter().map(|&k| k != EMPTY).collect()
     }
+
+    /// The particles in the live slots, in slot order.
+    pub fn particles(&self) -> crate::Particles {
+        let dim = self.dim();
+        let live: Vec<usize> = (0..self.slots())
+            .filter(|&s| self.kind[s] != EMPTY)
+            .collect();
+        let pick = |v: &[f64]| {
+            live.iter()
+                .flat_map(|&s| v[s * dim..(s + 1) * dim].to_vec())
+                .collect()
+        };
+        crate::Particles {
+            dim,
+            positions: pick(&self.positions),
+            velocities: pick(&self.velocities),
+            mass: live.iter().map(|&s| self.mass[s]).collect(),
+        }
+    }
+}
+
+/// What the split/merge passes of a dual-resolution run did since the start (zeros in
+/// single resolution).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PassTotals {
+    /// Passes run.
+    pub passes: u64,
+    /// Merges applied.
+    pub merges: u64,
+    /// Splits applied.
+    pub splits: u64,
+    /// Kinetic energy removed by merges (`1/2 sum m |v - v_c|^2`, summed).
+    pub kinetic_energy_lost: f64,
+    /// Largest relative change of the total mass in one pass.
+    pub max_mass_error: f64,
+    /// Largest change of a momentum component in one pass, relative to `M max|v|`.
+    pub max_momentum_error: f64,
+    /// Work left for later passes because the slots were full (summed over passes).
+    pub deferred: u64,
 }
 
 /// Everything a solver needs to continue a run as if it had not stopped.
@@ -101,7 +137,7 @@ pub trait Solver: Send {
     /// # Errors
     /// When the state cannot be read back from the device.
     fn frame(&self) -> Result<Frame, SphError>;
-    /// The state to continue from ([`restore`]).
+    /// The state to continue from ([`crate::start::restore`]).
     ///
     /// # Errors
     /// When the state cannot be read back from the device.
@@ -124,38 +160,6 @@ pub trait Solver: Send {
     fn finished(&self) -> bool {
         finished(self.scene(), self.step(), self.time())
     }
-}
-
-/// Starts `scene` from its initial state on the solver it needs (dual resolution when it
-/// has a `multi_resolution` section); `device` runs the tensor engine or the split/merge
-/// apply.
-///
-/// # Errors
-/// See [`Simulation::new`] and [`DualSimulation::new`].
-pub fn start(scene: &Scene, device: &Device) -> Result<Box<dyn Solver>, SphError> {
-    Ok(if scene.multi_resolution.is_some() {
-        Box::new(DualSimulation::new(scene, device)?)
-    } else {
-        Box::new(Simulation::new(scene, device)?)
-    })
-}
-
-/// Continues `scene` from `snapshot` on the solver it needs; the run then goes on exactly
-/// as if it had not stopped (tested for both solvers).
-///
-/// # Errors
-/// When the snapshot does not fit the scene (slots, dimension) or holds a non-finite
-/// value.
-pub fn restore(
-    scene: &Scene,
-    snapshot: &Snapshot,
-    device: &Device,
-) -> Result<Box<dyn Solver>, SphError> {
-    Ok(if scene.multi_resolution.is_some() {
-        Box::new(DualSimulation::restore(scene, snapshot, device)?)
-    } else {
-        Box::new(Simulation::restore(scene, snapshot, device)?)
-    })
 }
 
 /// Number of steps a fixed-`dt` run takes to reach `t_end` (`None` with automatic dt):

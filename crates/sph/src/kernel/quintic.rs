@@ -1,4 +1,4 @@
-//! The quintic spline kernel of Morris et al. (1997), seed eq. (8).
+//! The quintic spline kernel of Morris et al. (1997), eq. (8) of Bohaju et al. 2023.
 //!
 //! `W(r, h) = a_d [(3-q)^5_+ - 6 (2-q)^5_+ + 15 (1-q)^5_+]` with `q = r/h`, `(x)_+ = max(x, 0)`
 //! and support `3h`. The branch-free form with clamped powers is the same piecewise
