@@ -1,5 +1,9 @@
-//! Periodic geometry, radius neighbour search and the padded [`GraphsTuple`] for particle
-//! simulations and graph networks.
+//! The geometry every other mrflow crate stands on: the periodic box and the one minimum
+//! image ([`min_image`], on tensors [`BoxRows`]), the body force of a scene
+//! ([`BodyForce`], one definition for the solver and the learned simulator), radius
+//! neighbour search, the padded [`GraphsTuple`] of Bohaju et al. 2023 (sec. 3.3.2) and the
+//! chunked scatter-add ([`scatter_add_rows`]) the solver, the multi-resolution kit and the
+//! network aggregate with. Depends on Burn, kiddo and `mrflow-io` (validation errors).
 //!
 //! [`search`] returns every directed edge `i -> j` whose minimum-image distance is within the
 //! sender's radius, `|x_i - x_j| <= r_i`, as a [`NeighborList`] in compressed sparse rows grouped

@@ -8,6 +8,9 @@
 //! `nodes [n_node, f_node]`, `edges [n_edge, f_edge]`, `senders`, `receivers [n_edge]`.
 //! Padding edges point at a padding node, so indices are always in bounds and aggregation
 //! is a plain sum. Losses take a `mask [n_node]` of 1 for real nodes and 0 for padding.
+//! [`fused`] evaluates the encoder and processor tile by tile on the CPU for rollouts.
+//! Depends on Burn, gemm (burn-flex's matrix kernels) and `mrflow-graphs`; it knows nothing
+//! of files, datasets or the command line (`mrflow-learn` does).
 //!
 //! ```
 //! use burn::module::Module;

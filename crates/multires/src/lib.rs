@@ -9,10 +9,20 @@
 //!   work, and a report of underflow, overflow and missing node capacity.
 //! - [`apply`]: on any Burn device, the plan as differentiable tensor operations on node
 //!   arrays of fixed size with a live mask.
+//!
+//! Split and merge follow Hu et al. 2017 (dual-resolution SPH) with the changes
+//! `docs/equations.md` gives. Depends on `mrflow-graphs` (box, neighbour search, scatter-add)
+//! and Burn; the SPH solver and the learned simulator both use it.
 
+#![warn(missing_docs)]
+
+/// Merges and splits as tensor operations on any device.
 pub mod apply;
+/// The host-side plan of a pass.
 pub mod assign;
+/// Errors of regions, plans and capacities.
 pub mod error;
+/// Fine regions, their interface and the coarse score.
 pub mod region;
 
 pub use apply::{Nodes, PlanTensors};

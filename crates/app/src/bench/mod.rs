@@ -1,4 +1,5 @@
-//! Benchmarks: solver throughput per engine, precision and device ([`sph`](crate::bench::sph)), the cost of
+//! Benchmarks: neighbour search ([`neighbors`](crate::bench::neighbors)), solver throughput
+//! per engine, precision and device ([`sph`](crate::bench::sph)), the cost of
 //! a split/merge pass against a solver step ([`multires`](crate::bench::multires)), and the learned simulator's
 //! rollout and training steps ([`gns`](crate::bench::gns)). Every figure is a median of repeats with the
 //! range over them, timed in one process against a baseline of the same run.
@@ -12,11 +13,14 @@ use serde::Serialize;
 pub mod gns;
 /// Split/merge pass cost.
 pub mod multires;
+/// Neighbour-search speed.
+pub mod neighbors;
 /// Solver throughput.
 pub mod sph;
 
 pub use gns::{GnsBench, RPF_BENCHMARK_RADIUS, bench_gns, rpf_benchmark_state};
 pub use multires::{MultiresBench, bench_multires};
+pub use neighbors::{NeighborBench, bench_neighbors};
 pub use sph::{BenchCase, SphBench, SphRow, bench_sph};
 
 /// The median of repeated timings and the range they spanned.

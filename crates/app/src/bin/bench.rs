@@ -67,6 +67,19 @@ enum What {
         #[arg(long, default_value = "results/bench_gns.json")]
         results: PathBuf,
     },
+    /// Neighbour search: cell list and k-d tree on uniform random 2D points (periodic unit
+    /// square, cutoff 3/sqrt(N), about 28 neighbours each).
+    Neighbors {
+        /// Point counts.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![3_200, 100_000, 1_000_000])]
+        n: Vec<usize>,
+        /// Timed searches per size and method (the median and range are reported).
+        #[arg(long, default_value_t = 7)]
+        repeats: usize,
+        /// The result file.
+        #[arg(long, default_value = "results/bench_neighbors.json")]
+        results: PathBuf,
+    },
     /// Split/merge pass (host plan, device apply) against a dual-resolution solver step.
     Multires {
         /// Dual-resolution scene (its fine region is moved by 3 dx to make work).
@@ -126,6 +139,19 @@ fn main() -> Result<()> {
                 rows.push(bench::bench_gns(gns, radius, &d.device()?, repeats)?);
             }
             print!("{}", bench::gns::markdown(&rows));
+            mrflow_app::results::write(&results, &rows)?;
+        }
+        What::Neighbors {
+            n,
+            repeats,
+            results,
+        } => {
+            println!("rayon threads: {}", rayon::current_num_threads());
+            let mut rows = Vec::new();
+            for n in n {
+                rows.extend(bench::bench_neighbors(n, repeats)?);
+            }
+            print!("{}", bench::neighbors::markdown(&rows));
             mrflow_app::results::write(&results, &rows)?;
         }
         What::Multires {
