@@ -864,6 +864,10 @@ fn apply_on_wgpu_matches_the_cpu() {
         )
     };
     for dtype in [DType::F32, DType::F64] {
+        if !gpu.supports_dtype(dtype) {
+            eprintln!("the adapter has no {dtype:?}: skipped");
+            continue;
+        }
         let a = on(&cpu(), dtype);
         let b = on(&gpu, dtype);
         assert_eq!(a.live, b.live);
@@ -876,6 +880,8 @@ fn apply_on_wgpu_matches_the_cpu() {
                 .map(|(x, y)| (x - y).abs())
                 .fold(0.0, f64::max);
         eprintln!("apply wgpu vs flex {dtype:?}: max difference {worst:.2e}");
-        assert!(worst < 1e-6, "{dtype:?}: {worst}");
+        // positions O(1), masses O(1e-3): f32 round-off, or f64 round-off in f64
+        let tolerance = if dtype == DType::F64 { 1e-13 } else { 1e-6 };
+        assert!(worst < tolerance, "{dtype:?}: {worst}");
     }
 }
