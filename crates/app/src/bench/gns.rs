@@ -209,17 +209,23 @@ fn time_training(
     let ad = device.clone().autodiff();
     ad.seed(0);
     let objective = NextAcceleration::new(gns, spec);
-    let mut model = objective.init(&ad)?;
+    let mut model = Some(objective.init(&ad)?);
     let mut host = host.clone();
     host.target_acceleration = Some(vec![1e-4; host.capacity.nodes * 2]);
     let g = host.to_device(&ad);
     let mut optim = AdamConfig::new().init();
     time_ms(repeats, || {
-        let loss = objective.loss(&model, &g);
+        // the optimiser takes the module by value: no second reference may keep its
+        // parameters from being updated in place
+        let m = model
+            .take()
+            .context("the model is put back after every step")?;
+        let loss = objective.loss(&m, &g);
         let _: f32 = loss.clone().into_scalar();
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(1e-4, model.clone(), grads);
-        let _ = parameter_values(&model).first().copied();
+        let grads = GradientsParams::from_grads(loss.backward(), &m);
+        let m = optim.step(1e-4, m, grads);
+        let _ = parameter_values(&m).first().copied();
+        model = Some(m);
         Ok(())
     })
 }
