@@ -39,7 +39,8 @@ pub fn scatter_add_rows(target: Tensor<2>, index: Tensor<1, Int>, values: Tensor
 pub struct BoxRows {
     /// `[1, dim]` lower corner.
     lo: Tensor<2>,
-    /// `[1, dim]` edge lengths (the divisor of the minimum image).
+    /// `[1, dim]` edge lengths on periodic axes, 1 on open ones (the divisor of the
+    /// minimum image and the wrap).
     length: Tensor<2>,
     /// `[1, dim]` edge lengths on periodic axes, 0 on open ones.
     period: Tensor<2>,
@@ -50,21 +51,35 @@ pub struct BoxRows {
 impl BoxRows {
     /// The rows of `bx` on `device` in `dtype`.
     pub fn new(bx: &PeriodicBox, device: &Device, dtype: DType) -> Self {
-        let dim = bx.dim();
+        Self::from_parts(bx.lo(), bx.lengths(), bx.periodic(), device, dtype)
+    }
+
+    /// The rows of a box given by its lower corner, edge lengths and periodic axes, for
+    /// callers that hold the box as numbers (the featurizer reads it from a dataset). The
+    /// lengths of open axes are never divided by, so they may be anything.
+    pub fn from_parts(
+        lo: &[f64],
+        lengths: &[f64],
+        periodic: &[bool],
+        device: &Device,
+        dtype: DType,
+    ) -> Self {
+        let dim = lengths.len();
         let row =
             |v: Vec<f64>| Tensor::<2>::from_data(TensorData::new(v, [1, dim]), (device, dtype));
-        let period = bx
-            .lengths()
-            .iter()
-            .zip(bx.periodic())
-            .map(|(&l, &p)| if p { l } else { 0.0 })
-            .collect();
+        let on_periodic = |open: f64| -> Vec<f64> {
+            lengths
+                .iter()
+                .zip(periodic)
+                .map(|(&l, &p)| if p { l } else { open })
+                .collect()
+        };
         Self {
-            lo: row(bx.lo().to_vec()),
-            length: row(bx.lengths().to_vec()),
-            period: row(period),
-            any_periodic: bx.periodic().iter().any(|&p| p),
-            zero_lo: bx.lo().iter().all(|&l| l == 0.0),
+            lo: row(lo.to_vec()),
+            length: row(on_periodic(1.0)),
+            period: row(on_periodic(0.0)),
+            any_periodic: periodic.iter().any(|&p| p),
+            zero_lo: lo.iter().all(|&l| l == 0.0),
         }
     }
 

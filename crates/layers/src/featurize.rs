@@ -12,7 +12,7 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use mrflow_graphs::GraphsTuple;
+use mrflow_graphs::{BoxRows, GraphsTuple};
 
 /// Which features to build, decided from the dataset.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -189,28 +189,14 @@ impl Features {
     pub fn edges(&self, g: &GraphsTuple) -> Tensor<2> {
         let x = g.current_position(); // [n, d]
         let device = x.device();
-        let d = self.dim;
         let xs = x.clone().select(0, g.senders.clone()); // [e, d]
         let xr = x.select(0, g.receivers.clone()); // [e, d]
-        let mut disp = xs - xr; // [e, d]
-        if self.periodic.iter().any(|&p| p) {
-            let lengths: Vec<f64> = self
-                .bounds
-                .iter()
-                .zip(&self.periodic)
-                .map(|(b, &p)| if p { b[1] - b[0] } else { 0.0 })
-                .collect();
-            let inv: Vec<f64> = lengths
-                .iter()
-                .map(|&l| if l > 0.0 { 1.0 / l } else { 0.0 })
-                .collect();
-            let l = Normaliser::row(&lengths, &device);
-            let il = Normaliser::row(&inv, &device);
-            disp = disp.clone() - (disp * il).round() * l;
-        }
+        let lo: Vec<f64> = self.bounds.iter().map(|b| b[0]).collect();
+        let lengths: Vec<f64> = self.bounds.iter().map(|b| b[1] - b[0]).collect();
+        let disp = BoxRows::from_parts(&lo, &lengths, &self.periodic, &device, xs.dtype())
+            .minimum_image(xs - xr); // [e, d]
         let rel = disp / self.radius; // [e, d]
         let dist = rel.clone().powi_scalar(2).sum_dim(1).sqrt(); // [e, 1]
-        let _ = d;
         Tensor::cat(vec![rel, dist], 1)
     }
 }
