@@ -117,27 +117,29 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
             run: &dir,
             split: SplitName::Test,
             steps: Some(6),
-            trajectories: 1,
+            trajectories: Some(1),
+            windows: Some(1),
             out: &out,
             device: &device,
             weights: None,
             engine: Engine::Auto,
         },
-        &mut |_, _, _| (),
+        &mut |_, _, _, _| (),
     )
     .unwrap_or_else(|e| panic!("{e:#}"));
     rollout_pictures(&out, &rollout).unwrap_or_else(|e| panic!("{e:#}"));
     let report = rollout.report;
     println!(
         "MSE5 {:.3e} MSE_all {:.3e} constant velocity {:.3e}, Sinkhorn {:.3e}",
-        report.mse5, report.mse_all, report.baseline_mse20, report.sinkhorn
+        report.mse5.mean, report.mse_all.mean, report.baseline_mse20.mean, report.sinkhorn.mean
     );
+    assert_eq!((report.n_windows, report.n_trajectories), (1, 1));
     // "a clear margin": at least 4x smaller position error than constant velocity
     assert!(
-        report.mse_all < 0.25 * report.baseline_mse20,
+        report.mse_all.mean < 0.25 * report.baseline_mse20.mean,
         "model {} vs constant velocity {}",
-        report.mse_all,
-        report.baseline_mse20
+        report.mse_all.mean,
+        report.baseline_mse20.mean
     );
     for f in [
         "metrics.json",

@@ -134,22 +134,53 @@ pub fn plot_loss(run: &RunDir) -> Result<()> {
     Ok(())
 }
 
+/// Windows drawn one by one in `error.png`; beyond them only the mean over all windows.
+const PLOTTED_WINDOWS: usize = 8;
+
 fn error_plot(path: &Path, report: &RolloutReport) -> Result<()> {
-    let series: Vec<Series> = report
-        .trajectories
+    let curve = |mse: &[f64]| -> Vec<(f64, f64)> {
+        mse.iter()
+            .enumerate()
+            .map(|(s, &m)| ((s + 1) as f64, m))
+            .collect()
+    };
+    let shown = mrflow_learn::evenly_spaced(report.windows.len(), PLOTTED_WINDOWS);
+    let mut series: Vec<Series> = shown
         .iter()
-        .map(|r| Series {
-            label: format!("trajectory {}", r.trajectory),
-            points: r
-                .mse_per_step
-                .iter()
-                .enumerate()
-                .map(|(s, &m)| ((s + 1) as f64, m))
-                .collect(),
-            mark: Mark::Line,
-            colour: None,
+        .map(|&i| {
+            let w = &report.windows[i];
+            Series {
+                label: format!("trajectory {}, frame {}", w.trajectory, w.start),
+                points: curve(&w.mse_per_step),
+                mark: Mark::Line,
+                colour: None,
+            }
         })
         .collect();
+    if report.windows.len() > 1 {
+        let steps = report
+            .windows
+            .iter()
+            .map(|w| w.mse_per_step.len())
+            .min()
+            .unwrap_or(0);
+        let mean: Vec<f64> = (0..steps)
+            .map(|s| {
+                report
+                    .windows
+                    .iter()
+                    .map(|w| w.mse_per_step[s])
+                    .sum::<f64>()
+                    / report.windows.len() as f64
+            })
+            .collect();
+        series.push(Series {
+            label: format!("mean over {} windows", report.windows.len()),
+            points: curve(&mean),
+            mark: Mark::LineDots,
+            colour: Some(0),
+        });
+    }
     line_plot(
         path,
         &LinePlot {

@@ -1,7 +1,14 @@
 //! Rolling a trained model out on a dataset split and measuring it against the ground
 //! truth and a constant-velocity baseline (LagrangeBench's metrics: position MSE averaged
-//! over the first 5, 20 and all steps, kinetic-energy MSE, Sinkhorn divergence), with the
-//! predicted trajectories written into an output directory.
+//! over the first 1, 5, 10, 20 and all steps, kinetic-energy MSE, Sinkhorn divergence),
+//! with the predicted trajectories written into an output directory.
+//!
+//! The protocol is LagrangeBench's (its `split_valid_traj_into_n`): every trajectory of the
+//! split is cut into consecutive, non-overlapping windows of `input + steps` frames
+//! ([`window_starts`]); each window is rolled out from its first `input` frames, and the
+//! report gives the mean and spread over all windows, with the baseline measured on the
+//! same windows. Without a step count one window per trajectory runs to its last frame
+//! (the full-length mode).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -33,8 +40,11 @@ pub struct RolloutOptions<'a> {
     pub split: SplitName,
     /// Steps per trajectory (`None`: as many as the ground truth has).
     pub steps: Option<usize>,
-    /// Trajectories of the split to roll out (from the first).
-    pub trajectories: usize,
+    /// Trajectories of the split to roll out (from the first; `None`: all).
+    pub trajectories: Option<usize>,
+    /// At most this many windows per trajectory, evenly spaced over it ([`evenly_spaced`];
+    /// `None`: all).
+    pub windows: Option<usize>,
     /// Output directory.
     pub out: &'a Path,
     /// Device.
@@ -45,17 +55,23 @@ pub struct RolloutOptions<'a> {
     pub engine: Engine,
 }
 
-/// Metrics of one rolled-out trajectory.
+/// Metrics of one rolled-out window.
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct TrajectoryReport {
-    /// Index in the split.
+pub struct WindowReport {
+    /// Index of the trajectory in the split.
     pub trajectory: usize,
+    /// First frame of the window (its `input` frames start here).
+    pub start: usize,
     /// Steps rolled out.
     pub steps: usize,
     /// Position MSE per step (length^2).
     pub mse_per_step: Vec<f64>,
+    /// Mean over the first step.
+    pub mse1: f64,
     /// Mean over the first 5 steps.
     pub mse5: f64,
+    /// Mean over the first 10 steps.
+    pub mse10: f64,
     /// Mean over the first 20 steps.
     pub mse20: f64,
     /// Mean over all steps.
@@ -64,33 +80,124 @@ pub struct TrajectoryReport {
     pub ekin_mse: f64,
     /// `(step, Sinkhorn divergence)` at evenly spaced steps.
     pub sinkhorn: Vec<(usize, f64)>,
-    /// The same for a constant-velocity extrapolation: a baseline any model must beat.
+    /// Constant-velocity extrapolation of the same window, MSE over the first 5 steps: a
+    /// baseline any model must beat.
+    pub baseline_mse5: f64,
+    /// The same over the first 20 steps.
     pub baseline_mse20: f64,
     /// Wall milliseconds per rollout step (graph build + forward + integration).
     pub ms_per_step: f64,
 }
 
-/// Metrics of a rollout invocation (`metrics.json`).
+/// Mean and spread of one metric over the windows.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Spread {
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation (population).
+    pub std: f64,
+    /// Smallest value.
+    pub min: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
+impl Spread {
+    /// The spread of `values` (NaN everywhere when there are none).
+    pub fn of(values: impl IntoIterator<Item = f64>) -> Self {
+        let v: Vec<f64> = values.into_iter().collect();
+        let m = mean(v.iter().copied());
+        let var = mean(v.iter().map(|x| (x - m) * (x - m)));
+        let (min, max) = v
+            .iter()
+            .fold((f64::NAN, f64::NAN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        Self {
+            mean: m,
+            std: var.sqrt(),
+            min,
+            max,
+        }
+    }
+}
+
+/// Metrics of a rollout invocation (`metrics.json`): per window, and their mean and
+/// spread.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RolloutReport {
     /// The split.
     pub split: SplitName,
-    /// Per trajectory.
-    pub trajectories: Vec<TrajectoryReport>,
-    /// Means over trajectories.
-    pub mse5: f64,
-    /// See `mse5`.
-    pub mse20: f64,
-    /// See `mse5`.
-    pub mse_all: f64,
-    /// See `mse5`.
-    pub ekin_mse: f64,
-    /// Mean Sinkhorn divergence over trajectories and sampled steps.
-    pub sinkhorn: f64,
-    /// Constant-velocity baseline MSE20, mean over trajectories.
-    pub baseline_mse20: f64,
+    /// Frames before each window's first predicted step.
+    pub input_frames: usize,
+    /// Windows rolled out.
+    pub n_windows: usize,
+    /// Trajectories they came from.
+    pub n_trajectories: usize,
+    /// Per window.
+    pub windows: Vec<WindowReport>,
+    /// Over the windows.
+    pub mse1: Spread,
+    /// See `mse1`.
+    pub mse5: Spread,
+    /// See `mse1`.
+    pub mse10: Spread,
+    /// See `mse1`.
+    pub mse20: Spread,
+    /// See `mse1`.
+    pub mse_all: Spread,
+    /// See `mse1`.
+    pub ekin_mse: Spread,
+    /// Over windows and sampled steps.
+    pub sinkhorn: Spread,
+    /// Constant velocity on the same windows.
+    pub baseline_mse5: Spread,
+    /// See `baseline_mse5`.
+    pub baseline_mse20: Spread,
     /// Mean milliseconds per step.
     pub ms_per_step: f64,
+}
+
+impl RolloutReport {
+    /// The report of `windows` rolled out on `split`.
+    pub fn of(split: SplitName, input_frames: usize, windows: Vec<WindowReport>) -> Self {
+        let over = |f: fn(&WindowReport) -> f64| Spread::of(windows.iter().map(f));
+        let mut trajectories: Vec<usize> = windows.iter().map(|w| w.trajectory).collect();
+        trajectories.dedup();
+        Self {
+            split,
+            input_frames,
+            n_windows: windows.len(),
+            n_trajectories: trajectories.len(),
+            mse1: over(|w| w.mse1),
+            mse5: over(|w| w.mse5),
+            mse10: over(|w| w.mse10),
+            mse20: over(|w| w.mse20),
+            mse_all: over(|w| w.mse_all),
+            ekin_mse: over(|w| w.ekin_mse),
+            sinkhorn: Spread::of(windows.iter().flat_map(|w| w.sinkhorn.iter().map(|s| s.1))),
+            baseline_mse5: over(|w| w.baseline_mse5),
+            baseline_mse20: over(|w| w.baseline_mse20),
+            ms_per_step: mean(windows.iter().map(|w| w.ms_per_step)),
+            windows,
+        }
+    }
+}
+
+/// The first frames of the consecutive, non-overlapping windows of `input + steps` frames
+/// in a trajectory of `n_frames` (a trailing remainder shorter than a window is left out).
+pub fn window_starts(n_frames: usize, input: usize, steps: usize) -> Vec<usize> {
+    let len = input + steps;
+    if len == 0 {
+        return vec![];
+    }
+    (0..n_frames / len).map(|k| k * len).collect()
+}
+
+/// `max` of the indices `0..n`, evenly spaced and including 0 (all of them when `max >= n`).
+pub fn evenly_spaced(n: usize, max: usize) -> Vec<usize> {
+    if max >= n {
+        return (0..n).collect();
+    }
+    (0..max).map(|k| k * n / max).collect()
 }
 
 fn mean(v: impl IntoIterator<Item = f64>) -> f64 {
@@ -198,7 +305,7 @@ pub struct Rollout {
 /// Rolls a run's model out on a split and writes `metrics.json` and `predictions.npz`
 /// (`predicted_<k>`, `truth_<k>` `[T, N, dim]` per trajectory) into `opts.out`, and with
 /// the `hdf5` feature the predicted trajectories as a LagrangeBench dataset in
-/// `predicted/`. `on_step(k, step, steps)` sees every step of trajectory `k`.
+/// `predicted/`. `on_step(window, windows, step, steps)` sees every step of every window.
 ///
 /// # Errors
 /// When the engine does not run on the device, the run directory or the dataset cannot be
@@ -206,7 +313,7 @@ pub struct Rollout {
 /// position (with the step).
 pub fn rollout_run(
     opts: &RolloutOptions,
-    on_step: &mut dyn FnMut(usize, usize, usize),
+    on_step: &mut dyn FnMut(usize, usize, usize, usize),
 ) -> Result<Rollout, LearnError> {
     let run = RunDir::new(opts.run);
     let cfg = run.config()?;
@@ -228,45 +335,29 @@ pub fn rollout_run(
     sim.engine = opts.engine;
     let ds = load_dataset(&cfg.data.source, cfg.data.input_frames)?;
     let t = sim.input_frames();
-    let chosen: Vec<(usize, &Sequence)> = ds
-        .split(opts.split)
-        .sequences
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| s.n_frames > t)
-        .take(opts.trajectories.max(1))
-        .collect();
-    if chosen.is_empty() {
-        return Err(LearnError::Request(format!(
-            "the {} split has no trajectory with more than {t} frames",
-            opts.split.as_str()
-        )));
-    }
+    let plan = plan_windows(&ds, opts, t)?;
     std::fs::create_dir_all(opts.out).map_err(|source| mrflow_io::WriteError {
         path: opts.out.to_path_buf(),
         source,
     })?;
+    let split = ds.split(opts.split);
     let mut reports = Vec::new();
     let mut rolled = Vec::new();
-    for (k, seq) in chosen {
-        let steps = opts.steps.unwrap_or(usize::MAX).min(seq.n_frames - t);
-        let (report, out) = roll_one(&sim, &ds, opts, k, seq, steps, &mut |s| {
-            on_step(k, s, steps)
+    for (i, w) in plan.iter().enumerate() {
+        let seq = &split.sequences[w.trajectory];
+        let (report, out) = roll_one(&sim, &ds, opts, w, seq, &mut |s| {
+            on_step(i, plan.len(), s, w.steps)
         })?;
         reports.push(report);
-        rolled.push(out);
+        // pictures and predictions keep each trajectory's first window
+        if rolled
+            .last()
+            .is_none_or(|r: &RolledOut| r.trajectory != w.trajectory)
+        {
+            rolled.push(out);
+        }
     }
-    let report = RolloutReport {
-        split: opts.split,
-        mse5: mean(reports.iter().map(|r| r.mse5)),
-        mse20: mean(reports.iter().map(|r| r.mse20)),
-        mse_all: mean(reports.iter().map(|r| r.mse_all)),
-        ekin_mse: mean(reports.iter().map(|r| r.ekin_mse)),
-        sinkhorn: mean(reports.iter().flat_map(|r| r.sinkhorn.iter().map(|s| s.1))),
-        baseline_mse20: mean(reports.iter().map(|r| r.baseline_mse20)),
-        ms_per_step: mean(reports.iter().map(|r| r.ms_per_step)),
-        trajectories: reports,
-    };
+    let report = RolloutReport::of(opts.split, t, reports);
     write_outputs(opts, &ds, &rolled, &report, t)?;
     Ok(Rollout {
         report,
@@ -275,19 +366,71 @@ pub fn rollout_run(
     })
 }
 
-/// Rolls trajectory `k` out for `steps` steps and measures it and the baseline.
+/// One window to roll out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Window {
+    /// Index of the trajectory in the split.
+    pub trajectory: usize,
+    /// First input frame.
+    pub start: usize,
+    /// Steps to predict.
+    pub steps: usize,
+}
+
+/// The windows of [`rollout_run`]: with a step count, every window of `t + steps` frames
+/// of each chosen trajectory ([`window_starts`], thinned by [`evenly_spaced`]); without,
+/// one window per trajectory from its first frame to its last.
+fn plan_windows(
+    ds: &LearnDataset,
+    opts: &RolloutOptions,
+    t: usize,
+) -> Result<Vec<Window>, LearnError> {
+    let sequences = &ds.split(opts.split).sequences;
+    let n_traj = opts.trajectories.unwrap_or(usize::MAX).max(1);
+    let mut plan = Vec::new();
+    for (k, seq) in sequences.iter().enumerate().take(n_traj) {
+        let windows: Vec<Window> = match opts.steps {
+            Some(steps) => window_starts(seq.n_frames, t, steps.max(1))
+                .into_iter()
+                .map(|start| Window {
+                    trajectory: k,
+                    start,
+                    steps: steps.max(1),
+                })
+                .collect(),
+            None if seq.n_frames > t => vec![Window {
+                trajectory: k,
+                start: 0,
+                steps: seq.n_frames - t,
+            }],
+            None => vec![],
+        };
+        let keep = evenly_spaced(windows.len(), opts.windows.unwrap_or(usize::MAX));
+        plan.extend(keep.into_iter().map(|i| windows[i]));
+    }
+    if plan.is_empty() {
+        let need = t + opts.steps.unwrap_or(1).max(1);
+        return Err(LearnError::Request(format!(
+            "the {} split has no trajectory with {need} frames (input {t} + steps)",
+            opts.split.as_str()
+        )));
+    }
+    Ok(plan)
+}
+
+/// Rolls window `w` of `seq` out and measures it and the baseline.
 fn roll_one(
     sim: &LearnedSimulator,
     ds: &LearnDataset,
     opts: &RolloutOptions,
-    k: usize,
+    w: &Window,
     seq: &Sequence,
-    steps: usize,
     on_step: &mut dyn FnMut(usize),
-) -> Result<(TrajectoryReport, RolledOut), LearnError> {
-    let (t, n, dim) = (sim.input_frames(), seq.n_particles, ds.meta.dim);
+) -> Result<(WindowReport, RolledOut), LearnError> {
+    let (t, n, dim, steps) = (sim.input_frames(), seq.n_particles, ds.meta.dim, w.steps);
     let len = n * dim;
-    let history = &seq.positions[..t * len];
+    let frames = &seq.positions[w.start * len..(w.start + t + steps) * len];
+    let (history, truth) = frames.split_at(t * len);
     let start = Instant::now();
     let pred = sim
         .rollout(history, &seq.particle_type, steps, opts.device, |s| {
@@ -295,19 +438,24 @@ fn roll_one(
         })
         .map_err(|e| {
             LearnError::Request(format!(
-                "trajectory {k} of the {} split: {e}",
-                opts.split.as_str()
+                "trajectory {} of the {} split, window at frame {}: {e}",
+                w.trajectory,
+                opts.split.as_str(),
+                w.start
             ))
         })?;
     let ms = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
-    let truth = &seq.positions[t * len..(t + steps) * len];
     let m = measure(ds, &pred, truth, n, true)?;
-    let base = constant_velocity(history, n, dim, steps.min(20), sim.periodic_box());
-    let b = measure(ds, &base, &truth[..steps.min(20) * len], n, false)?;
-    let report = TrajectoryReport {
-        trajectory: k,
+    let base_steps = steps.min(20);
+    let base = constant_velocity(history, n, dim, base_steps, sim.periodic_box());
+    let b = measure(ds, &base, &truth[..base_steps * len], n, false)?;
+    let report = WindowReport {
+        trajectory: w.trajectory,
+        start: w.start,
         steps,
+        mse1: horizon(&m.mse_per_step, 1),
         mse5: horizon(&m.mse_per_step, 5),
+        mse10: horizon(&m.mse_per_step, 10),
         mse20: horizon(&m.mse_per_step, 20),
         mse_all: m.mse_all,
         ekin_mse: m.ekin_mse.unwrap_or(f64::NAN),
@@ -318,11 +466,12 @@ fn roll_one(
             .zip(m.sinkhorn_per_step.iter().copied())
             .collect(),
         mse_per_step: m.mse_per_step,
+        baseline_mse5: horizon(&b.mse_per_step, 5),
         baseline_mse20: horizon(&b.mse_per_step, 20),
         ms_per_step: ms,
     };
     let out = RolledOut {
-        trajectory: k,
+        trajectory: w.trajectory,
         n,
         predicted: pred,
         truth: truth.to_vec(),
@@ -413,4 +562,74 @@ fn write_predicted(
 #[cfg(not(feature = "hdf5"))]
 fn write_predicted(_: &Path, _: &LearnDataset, _: SplitName, _: Split) -> Result<(), LearnError> {
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_trajectory_is_cut_into_consecutive_whole_windows() {
+        // LagrangeBench's RPF-2D test trajectory: 20,001 frames... here 126 frames (TGV 2D),
+        // input 6 + 20 steps: windows at 0, 26, 52, 78; frames 104..125 are too few
+        assert_eq!(window_starts(126, 6, 20), vec![0, 26, 52, 78]);
+        assert_eq!(window_starts(26, 6, 20), vec![0]);
+        assert_eq!(window_starts(25, 6, 20), Vec::<usize>::new());
+        assert_eq!(window_starts(10, 0, 0), Vec::<usize>::new());
+        // every window fits and none overlaps
+        for (n, t, s) in [(4001, 6, 20), (127, 6, 1), (1000, 6, 994)] {
+            let w = window_starts(n, t, s);
+            assert_eq!(w.len(), n / (t + s));
+            assert!(w.windows(2).all(|p| p[1] - p[0] == t + s));
+            assert!(w.last().is_none_or(|&l| l + t + s <= n));
+        }
+    }
+
+    #[test]
+    fn a_subset_of_windows_is_evenly_spaced_from_the_first() {
+        assert_eq!(evenly_spaced(10, 3), vec![0, 3, 6]);
+        assert_eq!(evenly_spaced(4, 4), vec![0, 1, 2, 3]);
+        assert_eq!(evenly_spaced(4, 9), vec![0, 1, 2, 3]);
+        assert_eq!(evenly_spaced(5, 1), vec![0]);
+        assert_eq!(evenly_spaced(0, 3), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn spread_is_the_mean_population_std_and_range() {
+        let s = Spread::of([1.0, 2.0, 3.0, 6.0]);
+        assert_eq!((s.mean, s.min, s.max), (3.0, 1.0, 6.0));
+        assert!((s.std - 3.5f64.sqrt()).abs() < 1e-15);
+        let one = Spread::of([2.5]);
+        assert_eq!((one.mean, one.std, one.min, one.max), (2.5, 0.0, 2.5, 2.5));
+        assert!(Spread::of([]).mean.is_nan());
+    }
+
+    #[test]
+    fn constant_velocity_is_exact_for_uniform_motion_across_the_periodic_seam() {
+        // 3 particles moving at (0.07, -0.03) per frame in a periodic [0, 1) x [0, 2) box,
+        // crossing x = 1 and y = 0 during the history and the extrapolation
+        let bx = PeriodicBox::new(vec![0.0, 0.0], vec![1.0, 2.0], vec![true, true]).unwrap();
+        let (n, dim, v) = (3, 2, [0.07, -0.03]);
+        let start = [[0.8, 0.05], [0.95, 0.1], [0.5, 1.99]];
+        let at = |frame: usize| -> Vec<f32> {
+            let mut out = vec![];
+            for p in start {
+                let mut x = [p[0] + v[0] * frame as f64, p[1] + v[1] * frame as f64];
+                bx.wrap(&mut x);
+                out.extend(x.iter().map(|&c| c as f32));
+            }
+            out
+        };
+        let history: Vec<f32> = (0..6).flat_map(at).collect();
+        let steps = 20;
+        let pred = constant_velocity(&history, n, dim, steps, &bx);
+        let truth: Vec<f32> = (6..6 + steps).flat_map(at).collect();
+        let mut worst = 0.0f64;
+        for (p, q) in pred.chunks(dim).zip(truth.chunks(dim)) {
+            let (a, b) = ([p[0] as f64, p[1] as f64], [q[0] as f64, q[1] as f64]);
+            worst = worst.max(bx.distance_squared(&a, &b).sqrt());
+        }
+        // f32 frames: the velocity carries the rounding of two f32 positions
+        assert!(worst < 1e-5, "baseline off by {worst}");
+    }
 }

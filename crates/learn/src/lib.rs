@@ -37,7 +37,10 @@ pub use config::{
     DataConfig, DataSource, OptimizerConfig, RunConfig, ScheduleConfig, load_dataset,
 };
 pub use error::LearnError;
-pub use evaluate::{Rollout, RolloutOptions, RolloutReport, constant_velocity, rollout_run};
+pub use evaluate::{
+    Rollout, RolloutOptions, RolloutReport, Spread, Window, WindowReport, constant_velocity,
+    evenly_spaced, rollout_run, window_starts,
+};
 pub use objective::{NextAcceleration, Objective};
 pub use run::{MetricLine, RunDir};
 pub use simulator::{Engine, LearnedSimulator, parameter_values};

@@ -9,7 +9,7 @@ use mrflow_app::device::DeviceArg;
 use mrflow_app::learned::rollout_pictures;
 use mrflow_app::simulate::styled_bar;
 use mrflow_data::SplitName;
-use mrflow_learn::{Engine, RolloutOptions, rollout_run};
+use mrflow_learn::{Engine, RolloutOptions, Spread, rollout_run};
 
 /// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
 #[global_allocator]
@@ -42,12 +42,17 @@ struct Args {
     /// Split to roll out on.
     #[arg(long, value_enum, default_value = "test")]
     split: SplitArg,
-    /// Steps per trajectory (default: the whole ground truth).
+    /// Steps per window: every trajectory is cut into consecutive windows of the model's
+    /// input frames + this many steps, as LagrangeBench evaluates (default: one window per
+    /// trajectory, rolled out to its last frame).
     #[arg(long)]
     steps: Option<usize>,
-    /// Trajectories of the split to roll out.
-    #[arg(long, default_value_t = 1)]
-    trajectories: usize,
+    /// Trajectories of the split to roll out, from the first (default: all).
+    #[arg(long)]
+    trajectories: Option<usize>,
+    /// At most this many windows per trajectory, evenly spaced (default: all).
+    #[arg(long)]
+    windows: Option<usize>,
     /// Output directory (metrics.json, predictions.npz, pictures).
     #[arg(long)]
     out: PathBuf,
@@ -90,18 +95,20 @@ fn main() -> Result<()> {
         split,
         steps: args.steps,
         trajectories: args.trajectories,
+        windows: args.windows,
         out: &args.out,
         device: &device,
         weights: args.weights,
         engine,
     };
-    let mut bar = styled_bar(false, 0, "steps");
-    let rollout = rollout_run(&opts, &mut |_, step, steps| {
-        if step == 0 {
-            bar.finish_and_clear();
-            bar = styled_bar(!args.quiet, steps as u64, "steps");
+    let mut bar = styled_bar(false, 0, "windows");
+    let rollout = rollout_run(&opts, &mut |window, windows, step, steps| {
+        if window == 0 && step == 0 {
+            bar = styled_bar(!args.quiet, windows as u64, "windows");
         }
-        bar.set_position(step as u64 + 1);
+        if step + 1 == steps {
+            bar.set_position(window as u64 + 1);
+        }
     })?;
     bar.finish_and_clear();
     if !args.quiet {
@@ -112,16 +119,22 @@ fn main() -> Result<()> {
         mrflow_app::results::write(path, &report)?;
     }
     println!(
-        "{} split: MSE5 {:.3e}  MSE20 {:.3e}  MSE_all {:.3e}  Ekin MSE {:.3e}  Sinkhorn {:.3e}  \
-         constant-velocity MSE20 {:.3e}  {:.1} ms/step",
+        "{} split, {} windows of {} trajectories (mean, min-max): MSE5 {} MSE20 {} \
+         MSE_all {} Ekin MSE {} Sinkhorn {}; constant velocity MSE20 {}; {:.1} ms/step",
         split.as_str(),
-        report.mse5,
-        report.mse20,
-        report.mse_all,
-        report.ekin_mse,
-        report.sinkhorn,
-        report.baseline_mse20,
+        report.n_windows,
+        report.n_trajectories,
+        spread(&report.mse5),
+        spread(&report.mse20),
+        spread(&report.mse_all),
+        spread(&report.ekin_mse),
+        spread(&report.sinkhorn),
+        spread(&report.baseline_mse20),
         report.ms_per_step
     );
     Ok(())
+}
+
+fn spread(s: &Spread) -> String {
+    format!("{:.3e} ({:.2e}-{:.2e})", s.mean, s.min, s.max)
 }
