@@ -403,9 +403,11 @@ fn training_reads_the_lagrangebench_rpf_dataset() {
     assert_eq!(s.step, 3);
     assert!(s.last_loss.is_finite());
     let lines = mrflow_learn::RunDir::new(&run).metrics().unwrap();
-    assert!(
-        lines
-            .iter()
-            .any(|l| matches!(l, mrflow_learn::MetricLine::Valid { mse5, .. } if mse5.is_finite()))
-    );
+    // the default validation rolls out 4 evenly spaced windows of 6 + 2 frames (fewer only
+    // when the split has fewer)
+    assert!(lines.iter().any(|l| matches!(
+        l,
+        mrflow_learn::MetricLine::Valid { mse5, windows, steps: 2, .. }
+            if mse5.is_finite() && (1..=4).contains(windows)
+    )));
 }

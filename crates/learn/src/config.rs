@@ -134,6 +134,10 @@ pub struct ScheduleConfig {
     pub validate_every: u64,
     /// Steps of each validation rollout (default: `20`).
     pub validation_steps: usize,
+    /// Windows of `input + validation_steps` frames each validation rolls out, evenly
+    /// spaced over all windows of the validation split (LagrangeBench's protocol, thinned
+    /// to the budget; default: `4`).
+    pub validation_windows: usize,
 }
 
 impl Default for ScheduleConfig {
@@ -144,6 +148,7 @@ impl Default for ScheduleConfig {
             log_every: 10,
             validate_every: 500,
             validation_steps: 20,
+            validation_windows: 4,
         }
     }
 }
@@ -242,6 +247,7 @@ impl Validate for RunConfig {
             ("schedule.steps", s.steps),
             ("schedule.checkpoint_every", s.checkpoint_every),
             ("schedule.log_every", s.log_every),
+            ("schedule.validation_windows", s.validation_windows as u64),
         ] {
             Invalid::check(v >= 1, key, v, "must be at least 1")?;
         }

@@ -54,12 +54,20 @@ pub trait Objective {
 
 /// The GNS objective: the normalised next-step acceleration of every real node, by MSE
 /// (mean decoder) or Gaussian negative log-likelihood (covariance decoder); validated by
-/// a rollout of the first validation trajectory (MSE5, MSE20).
+/// rollouts of evenly spaced windows of the validation split (mean MSE5, MSE20).
 #[derive(Clone, Debug)]
 pub struct NextAcceleration {
     gns: GnsConfig,
     spec: ModelSpec,
-    validation: Option<(Arc<LearnDataset>, usize)>,
+    validation: Option<Validation>,
+}
+
+/// What [`NextAcceleration`] validates on.
+#[derive(Clone, Debug)]
+struct Validation {
+    dataset: Arc<LearnDataset>,
+    steps: usize,
+    windows: usize,
 }
 
 impl NextAcceleration {
@@ -72,10 +80,20 @@ impl NextAcceleration {
         }
     }
 
-    /// Validates by rolling out `steps` steps of the first trajectory of `dataset`'s
-    /// validation split.
-    pub fn with_validation(mut self, dataset: Arc<LearnDataset>, steps: usize) -> Self {
-        self.validation = Some((dataset, steps));
+    /// Validates by rolling out `steps` steps from `windows` windows of `input + steps`
+    /// frames, evenly spaced over all such windows of `dataset`'s validation split
+    /// ([`crate::window_starts`], [`crate::evenly_spaced`]).
+    pub fn with_validation(
+        mut self,
+        dataset: Arc<LearnDataset>,
+        steps: usize,
+        windows: usize,
+    ) -> Self {
+        self.validation = Some(Validation {
+            dataset,
+            steps,
+            windows,
+        });
         self
     }
 }
@@ -108,28 +126,39 @@ impl Objective for NextAcceleration {
         step: u64,
         device: &Device,
     ) -> Result<Option<MetricLine>, LearnError> {
-        let Some((ds, steps)) = &self.validation else {
+        let Some(v) = &self.validation else {
             return Ok(None);
         };
-        let Some(seq) = ds.split(SplitName::Valid).sequences.first() else {
-            return Ok(None);
-        };
-        let t = self.spec.input_frames();
-        let steps = (*steps).min(seq.n_frames.saturating_sub(t));
-        if steps == 0 {
+        let (ds, t) = (&v.dataset, self.spec.input_frames());
+        let sequences = &ds.split(SplitName::Valid).sequences;
+        let mut all = Vec::new();
+        for (k, seq) in sequences.iter().enumerate() {
+            let starts = crate::window_starts(seq.n_frames, t, v.steps.max(1));
+            all.extend(starts.into_iter().map(|start| (k, start)));
+        }
+        let chosen = crate::evenly_spaced(all.len(), v.windows.max(1));
+        if chosen.is_empty() {
             return Ok(None);
         }
         let sim = LearnedSimulator::with_model(self.gns, self.spec.clone(), model.clone())?;
-        let len = seq.n_particles * ds.meta.dim;
-        let history = &seq.positions[..t * len];
-        let pred = sim.rollout(history, &seq.particle_type, steps, device, |_| ())?;
-        let truth = &seq.positions[t * len..(t + steps) * len];
-        let mse = measure(ds, &pred, truth, seq.n_particles, false)?.mse_per_step;
+        let (mut mse5, mut mse20) = (0.0, 0.0);
+        for &i in &chosen {
+            let (k, start) = all[i];
+            let seq = &sequences[k];
+            let len = seq.n_particles * ds.meta.dim;
+            let frames = &seq.positions[start * len..(start + t + v.steps) * len];
+            let (history, truth) = frames.split_at(t * len);
+            let pred = sim.rollout(history, &seq.particle_type, v.steps, device, |_| ())?;
+            let mse = measure(ds, &pred, truth, seq.n_particles, false)?.mse_per_step;
+            mse5 += horizon(&mse, 5) / chosen.len() as f64;
+            mse20 += horizon(&mse, 20) / chosen.len() as f64;
+        }
         Ok(Some(MetricLine::Valid {
             step,
-            mse5: horizon(&mse, 5),
-            mse20: horizon(&mse, 20),
-            steps,
+            mse5,
+            mse20,
+            steps: v.steps,
+            windows: chosen.len(),
         }))
     }
 }

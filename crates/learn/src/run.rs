@@ -60,7 +60,14 @@ pub enum MetricLine {
         mse20: f64,
         /// Rollout steps.
         steps: usize,
+        /// Windows the MSEs are the mean over (1 in runs written before windows).
+        #[serde(default = "one")]
+        windows: usize,
     },
+}
+
+fn one() -> usize {
+    1
 }
 
 impl MetricLine {

@@ -129,8 +129,11 @@ pub fn train_gns(
         cfg.seed,
         capacity,
     )?;
-    let objective =
-        NextAcceleration::new(cfg.model, spec).with_validation(ds, cfg.schedule.validation_steps);
+    let objective = NextAcceleration::new(cfg.model, spec).with_validation(
+        ds,
+        cfg.schedule.validation_steps,
+        cfg.schedule.validation_windows,
+    );
     fit(&objective, cfg, Arc::new(source), opts, monitor)
 }
 
