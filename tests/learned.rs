@@ -119,6 +119,7 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
             steps: Some(6),
             trajectories: Some(1),
             windows: Some(1),
+            metrics_stride: 1,
             out: &out,
             device: &device,
             weights: None,

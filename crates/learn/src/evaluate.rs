@@ -28,10 +28,6 @@ use crate::error::LearnError;
 use crate::run::RunDir;
 use crate::simulator::{Engine, LearnedSimulator};
 
-/// Kinetic energy and Sinkhorn distances are computed at about this many evenly spaced
-/// steps of a rollout (a Sinkhorn divergence takes about 0.3 s at 3,200 particles).
-pub const SINKHORN_SAMPLES: usize = 5;
-
 /// Options of [`rollout_run`].
 pub struct RolloutOptions<'a> {
     /// The run directory `train` wrote.
@@ -53,6 +49,11 @@ pub struct RolloutOptions<'a> {
     pub weights: Option<PathBuf>,
     /// How the network is evaluated.
     pub engine: Engine,
+    /// Kinetic energy and Sinkhorn divergence every this many steps of a window
+    /// (LagrangeBench's inference default is 1:
+    /// [`LAGRANGEBENCH_INFER_METRICS_STRIDE`](mrflow_metrics::LAGRANGEBENCH_INFER_METRICS_STRIDE); a
+    /// Sinkhorn divergence takes about 0.3 s at 3,200 particles on 2 cores).
+    pub metrics_stride: usize,
 }
 
 /// Metrics of one rolled-out window.
@@ -78,7 +79,7 @@ pub struct WindowReport {
     pub mse_all: f64,
     /// Kinetic-energy MSE over the steps (see [`mrflow_metrics::kinetic_energy`]).
     pub ekin_mse: f64,
-    /// `(step, Sinkhorn divergence)` at evenly spaced steps.
+    /// `(step, Sinkhorn divergence)` every `metrics_stride` steps.
     pub sinkhorn: Vec<(usize, f64)>,
     /// Constant-velocity extrapolation of the same window, MSE over the first 5 steps: a
     /// baseline any model must beat.
@@ -244,8 +245,9 @@ pub fn constant_velocity(
 }
 
 /// LagrangeBench's metrics of a predicted trajectory `[steps, n, dim]` against the truth,
-/// kinetic energy with LagrangeBench's particle mass `2 dx^dim`, kinetic energy and
-/// Sinkhorn every `stride` steps.
+/// kinetic energy with LagrangeBench's particle mass `2 dx^dim`; with `sinkhorn_stride`
+/// `Some(s)`, kinetic energy and Sinkhorn every `s` steps, with `None` no Sinkhorn (and
+/// kinetic energy at every step).
 ///
 /// # Errors
 /// When the arrays do not fit the dataset's dimension or the box is invalid.
@@ -254,15 +256,14 @@ pub fn measure(
     pred: &[f32],
     truth: &[f32],
     n: usize,
-    sinkhorn: bool,
+    sinkhorn_stride: Option<usize>,
 ) -> Result<RolloutMetrics, LearnError> {
     let meta = &ds.meta;
     let bx = meta.periodic_box()?;
-    let steps = pred.len() / (n * meta.dim).max(1);
     let mut config = RolloutMetricsConfig::lagrangebench(meta.dt);
-    config.stride = steps.div_ceil(SINKHORN_SAMPLES).max(1);
-    if !sinkhorn {
-        config.sinkhorn = None;
+    match sinkhorn_stride {
+        Some(stride) => config.stride = stride.max(1),
+        None => config.sinkhorn = None,
     }
     let masses = vec![lagrangebench_ekin_mass(meta.dx, meta.dim); n];
     Ok(rollout_metrics(
@@ -445,10 +446,10 @@ fn roll_one(
             ))
         })?;
     let ms = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
-    let m = measure(ds, &pred, truth, n, true)?;
+    let m = measure(ds, &pred, truth, n, Some(opts.metrics_stride))?;
     let base_steps = steps.min(20);
     let base = constant_velocity(history, n, dim, base_steps, sim.periodic_box());
-    let b = measure(ds, &base, &truth[..base_steps * len], n, false)?;
+    let b = measure(ds, &base, &truth[..base_steps * len], n, None)?;
     let report = WindowReport {
         trajectory: w.trajectory,
         start: w.start,

@@ -149,7 +149,7 @@ impl Objective for NextAcceleration {
             let frames = &seq.positions[start * len..(start + t + v.steps) * len];
             let (history, truth) = frames.split_at(t * len);
             let pred = sim.rollout(history, &seq.particle_type, v.steps, device, |_| ())?;
-            let mse = measure(ds, &pred, truth, seq.n_particles, false)?.mse_per_step;
+            let mse = measure(ds, &pred, truth, seq.n_particles, None)?.mse_per_step;
             mse5 += horizon(&mse, 5) / chosen.len() as f64;
             mse20 += horizon(&mse, 20) / chosen.len() as f64;
         }

@@ -53,6 +53,11 @@ struct Args {
     /// At most this many windows per trajectory, evenly spaced (default: all).
     #[arg(long)]
     windows: Option<usize>,
+    /// Kinetic energy and Sinkhorn divergence every this many steps of a window
+    /// (LagrangeBench's default, 1; a Sinkhorn divergence takes about 0.3 s at 3,200
+    /// particles on 2 cores).
+    #[arg(long, default_value_t = mrflow_metrics::LAGRANGEBENCH_INFER_METRICS_STRIDE)]
+    metrics_stride: usize,
     /// Output directory (metrics.json, predictions.npz, pictures).
     #[arg(long)]
     out: PathBuf,
@@ -96,6 +101,7 @@ fn main() -> Result<()> {
         steps: args.steps,
         trajectories: args.trajectories,
         windows: args.windows,
+        metrics_stride: args.metrics_stride,
         out: &args.out,
         device: &device,
         weights: args.weights,
