@@ -183,7 +183,7 @@ impl PeriodicBox {
 /// Minimum image `d - L round(d / L)` of one displacement component `d` along an axis of length
 /// `L = length` (`round` half away from zero); `d` itself on a non-periodic axis. The one minimum
 /// image of mrflow: the neighbour searches, the solver's force loops (in f32 and f64) and every
-/// host-side displacement call it, and [`crate::tensor::BoxRows::minimum_image`] is the same
+/// host-side displacement call it, and [`BoxRows::minimum_image`](crate::BoxRows::minimum_image) is the same
 /// formula on tensors.
 ///
 /// When `|d| <= L / 4`, `round(d / L)` is a zero and the formula gives exactly `d + 0.0` (`d`, with

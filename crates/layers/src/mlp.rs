@@ -14,7 +14,7 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 /// Epsilon of every output LayerNorm (Burn's and Haiku's default), named so that the fused
-/// CPU path ([`crate::fused`]) normalises exactly as [`burn::nn::LayerNorm`] does.
+/// CPU path (`fused.rs`) normalises exactly as [`burn::nn::LayerNorm`] does.
 pub const LAYER_NORM_EPSILON: f64 = 1e-5;
 
 /// The shape of an [`Mlp`].

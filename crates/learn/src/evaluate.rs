@@ -378,6 +378,33 @@ pub struct Window {
     pub steps: usize,
 }
 
+impl Window {
+    /// Every window of `input + steps` frames of trajectory `k` ([`window_starts`]).
+    pub fn all_of(k: usize, seq: &Sequence, input: usize, steps: usize) -> Vec<Window> {
+        window_starts(seq.n_frames, input, steps)
+            .into_iter()
+            .map(|start| Window {
+                trajectory: k,
+                start,
+                steps,
+            })
+            .collect()
+    }
+
+    /// The window's `input` history frames and its `steps` true frames in `seq`
+    /// (`[input, n, dim]`, `[steps, n, dim]`).
+    pub fn frames<'a>(
+        &self,
+        seq: &'a Sequence,
+        input: usize,
+        dim: usize,
+    ) -> (&'a [f32], &'a [f32]) {
+        let len = seq.n_particles * dim;
+        seq.positions[self.start * len..(self.start + input + self.steps) * len]
+            .split_at(input * len)
+    }
+}
+
 /// The windows of [`rollout_run`]: with a step count, every window of `t + steps` frames
 /// of each chosen trajectory ([`window_starts`], thinned by [`evenly_spaced`]); without,
 /// one window per trajectory from its first frame to its last.
@@ -391,14 +418,7 @@ fn plan_windows(
     let mut plan = Vec::new();
     for (k, seq) in sequences.iter().enumerate().take(n_traj) {
         let windows: Vec<Window> = match opts.steps {
-            Some(steps) => window_starts(seq.n_frames, t, steps.max(1))
-                .into_iter()
-                .map(|start| Window {
-                    trajectory: k,
-                    start,
-                    steps: steps.max(1),
-                })
-                .collect(),
+            Some(steps) => Window::all_of(k, seq, t, steps.max(1)),
             None if seq.n_frames > t => vec![Window {
                 trajectory: k,
                 start: 0,
@@ -430,8 +450,7 @@ fn roll_one(
 ) -> Result<(WindowReport, RolledOut), LearnError> {
     let (t, n, dim, steps) = (sim.input_frames(), seq.n_particles, ds.meta.dim, w.steps);
     let len = n * dim;
-    let frames = &seq.positions[w.start * len..(w.start + t + steps) * len];
-    let (history, truth) = frames.split_at(t * len);
+    let (history, truth) = w.frames(seq, t, dim);
     let start = Instant::now();
     let pred = sim
         .rollout(history, &seq.particle_type, steps, opts.device, |s| {

@@ -1,4 +1,4 @@
-//! What a training run minimises: the [`Objective`] the training loop of [`crate::train`]
+//! What a training run minimises: the [`Objective`] the training loop [`fit`](crate::fit)
 //! is generic over, and the GNS objective of Sanchez-Gonzalez et al. 2020 (MSE of the
 //! normalised next-step acceleration, or the Gaussian negative log-likelihood with the
 //! covariance decoder). Score matching and multi-resolution training implement it too
@@ -14,7 +14,7 @@ use mrflow_layers::{DecoderKind, Gns, GnsConfig, gaussian_nll, masked_mse};
 use mrflow_metrics::horizon;
 
 use crate::error::LearnError;
-use crate::evaluate::measure;
+use crate::evaluate::{Window, measure};
 use crate::run::MetricLine;
 use crate::simulator::{LearnedSimulator, forward};
 use crate::spec::ModelSpec;
@@ -82,7 +82,7 @@ impl NextAcceleration {
 
     /// Validates by rolling out `steps` steps from `windows` windows of `input + steps`
     /// frames, evenly spaced over all such windows of `dataset`'s validation split
-    /// ([`crate::window_starts`], [`crate::evenly_spaced`]).
+    /// ([`Window::all_of`], [`crate::evenly_spaced`]).
     pub fn with_validation(
         mut self,
         dataset: Arc<LearnDataset>,
@@ -131,11 +131,11 @@ impl Objective for NextAcceleration {
         };
         let (ds, t) = (&v.dataset, self.spec.input_frames());
         let sequences = &ds.split(SplitName::Valid).sequences;
-        let mut all = Vec::new();
-        for (k, seq) in sequences.iter().enumerate() {
-            let starts = crate::window_starts(seq.n_frames, t, v.steps.max(1));
-            all.extend(starts.into_iter().map(|start| (k, start)));
-        }
+        let all: Vec<Window> = sequences
+            .iter()
+            .enumerate()
+            .flat_map(|(k, seq)| Window::all_of(k, seq, t, v.steps.max(1)))
+            .collect();
         let chosen = crate::evenly_spaced(all.len(), v.windows.max(1));
         if chosen.is_empty() {
             return Ok(None);
@@ -143,12 +143,10 @@ impl Objective for NextAcceleration {
         let sim = LearnedSimulator::with_model(self.gns, self.spec.clone(), model.clone())?;
         let (mut mse5, mut mse20) = (0.0, 0.0);
         for &i in &chosen {
-            let (k, start) = all[i];
-            let seq = &sequences[k];
-            let len = seq.n_particles * ds.meta.dim;
-            let frames = &seq.positions[start * len..(start + t + v.steps) * len];
-            let (history, truth) = frames.split_at(t * len);
-            let pred = sim.rollout(history, &seq.particle_type, v.steps, device, |_| ())?;
+            let w = &all[i];
+            let seq = &sequences[w.trajectory];
+            let (history, truth) = w.frames(seq, t, ds.meta.dim);
+            let pred = sim.rollout(history, &seq.particle_type, w.steps, device, |_| ())?;
             let mse = measure(ds, &pred, truth, seq.n_particles, None)?.mse_per_step;
             mse5 += horizon(&mse, 5) / chosen.len() as f64;
             mse20 += horizon(&mse, 20) / chosen.len() as f64;

@@ -137,7 +137,7 @@ pub trait Solver: Send {
     /// # Errors
     /// When the state cannot be read back from the device.
     fn frame(&self) -> Result<Frame, SphError>;
-    /// The state to continue from ([`crate::start::restore`]).
+    /// The state to continue from ([`restore`](crate::restore)).
     ///
     /// # Errors
     /// When the state cannot be read back from the device.
