@@ -1,7 +1,7 @@
-//! Benchmarks: neighbour search ([`neighbors`]), solver throughput
-//! per engine, precision and device ([`sph`]), the cost of
-//! a split/merge pass against a solver step ([`multires`]), and the learned simulator's
-//! rollout and training steps ([`gns`]). Every figure is a median of repeats with the
+//! Benchmarks: neighbour search (`neighbors`), solver throughput
+//! per engine, precision and device (`sph`), the cost of
+//! a split/merge pass against a solver step (`multires`), and the learned simulator's
+//! rollout and training steps (`gns`). Every figure is a median of repeats with the
 //! range over them, timed in one process against a baseline of the same run.
 
 use std::time::Instant;
