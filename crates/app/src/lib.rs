@@ -15,6 +15,8 @@
 pub mod bench;
 /// The `--device` flag.
 pub mod device;
+/// Dataset families: many trajectories of a scene, split by trajectory.
+pub mod family;
 /// Progress bars and pictures of training runs and rollouts.
 pub mod learned;
 /// Pictures of a dataset.

@@ -5,6 +5,8 @@
 //!   loop, single and dual resolution;
 //! - [`lagrangebench`] (cargo feature `hdf5`): the public LagrangeBench layout
 //!   (Toshev et al. 2023, `metadata.json` + `{train,valid,test}.h5`), read and written;
+//! - [`family`]: many trajectories of one scene, split by trajectory (`family.json` and
+//!   one trajectory directory per member);
 //! - [`dataset`]: a learning dataset in memory, three splits of `[T, N, dim]` f32
 //!   sequences and the metadata every stage needs; [`mrflow`] cuts an mrflow dataset
 //!   into splits in time;
@@ -38,6 +40,8 @@
 pub mod dataset;
 /// Errors of dataset files and their use.
 pub mod error;
+/// Families of trajectories split by trajectory.
+pub mod family;
 /// The LagrangeBench layout (`metadata.json`, `{train,valid,test}.h5`).
 #[cfg(feature = "hdf5")]
 pub mod lagrangebench;

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use crate::dataset::{DatasetMeta, LearnDataset, Sequence, Split};
 use crate::error::DataError;
-use crate::trajectory::{METADATA, Metadata, TRAJECTORY, read_trajectory};
+use crate::trajectory::{METADATA, Metadata, TRAJECTORY, Trajectory, read_trajectory};
 
 /// Reads an mrflow dataset directory and splits its frames in time: the first
 /// `fractions[0]` of the frames train, the next `fractions[1]` validate, the rest test.
@@ -17,6 +17,34 @@ use crate::trajectory::{METADATA, Metadata, TRAJECTORY, read_trajectory};
 /// dual-resolution run (per-frame particle sets are not supported by this loader yet), or
 /// when a part would have fewer than `min_frames` frames.
 pub fn read(dir: &Path, fractions: [f64; 2], min_frames: usize) -> Result<LearnDataset, DataError> {
+    let (meta, traj) = read_one(dir)?;
+    let traj_path = dir.join(TRAJECTORY);
+    let t = traj.shape.0;
+    let [train, valid, test] = split_in_time(&traj, fractions)?;
+    if train.sequences.first().map_or(0, |s| s.n_frames) < min_frames {
+        return Err(DataError::unusable(
+            traj_path.display().to_string(),
+            format!(
+                "{t} frames give the training part {} frames, fewer than the {min_frames} a \
+                 window needs",
+                train.sequences.first().map_or(0, |s| s.n_frames)
+            ),
+        ));
+    }
+    Ok(LearnDataset {
+        meta,
+        train,
+        valid,
+        test,
+    })
+}
+
+/// One single-resolution trajectory directory with evenly spaced frames: the learning
+/// metadata and the trajectory, checked against each other.
+///
+/// # Errors
+/// See [`read`].
+pub fn read_one(dir: &Path) -> Result<(DatasetMeta, Trajectory), DataError> {
     let meta_path = dir.join(METADATA);
     let meta = Metadata::read(dir)?;
     let unusable = |reason: &str| DataError::unusable(meta_path.display().to_string(), reason);
@@ -44,49 +72,42 @@ pub fn read(dir: &Path, fractions: [f64; 2], min_frames: usize) -> Result<LearnD
             ),
         });
     }
-    let [train, valid, test] = split_in_time(&traj, fractions)?;
-    if train.sequences.first().map_or(0, |s| s.n_frames) < min_frames {
-        return Err(DataError::unusable(
-            traj_path.display().to_string(),
-            format!(
-                "{t} frames give the training part {} frames, fewer than the {min_frames} a \
-                 window needs",
-                train.sequences.first().map_or(0, |s| s.n_frames)
-            ),
-        ));
-    }
     let external_force = meta.body_force().map_err(|e| DataError::Format {
         path: meta_path.clone(),
         reason: format!("scene.body_force: {e}"),
     })?;
-    Ok(LearnDataset {
-        meta: DatasetMeta {
-            dim,
-            bounds: meta
-                .box_lo
-                .iter()
-                .zip(&meta.box_hi)
-                .map(|(&lo, &hi)| [lo, hi])
-                .collect(),
-            periodic: meta.periodic.clone(),
-            dt,
-            dx: meta.dx,
-            connectivity_radius: meta.connectivity_radius,
-            external_force,
-            stats: None,
-        },
-        train,
-        valid,
-        test,
-    })
+    let learn = DatasetMeta {
+        dim,
+        bounds: meta
+            .box_lo
+            .iter()
+            .zip(&meta.box_hi)
+            .map(|(&lo, &hi)| [lo, hi])
+            .collect(),
+        periodic: meta.periodic.clone(),
+        dt,
+        dx: meta.dx,
+        connectivity_radius: meta.connectivity_radius,
+        external_force,
+        stats: None,
+    };
+    Ok((learn, traj))
+}
+
+/// All frames of `traj` as one f32 sequence of fluid particles.
+pub fn sequence(traj: &Trajectory) -> Sequence {
+    let (t, n, _) = traj.shape;
+    Sequence {
+        positions: traj.positions.iter().map(|&x| x as f32).collect(),
+        particle_type: vec![0; n],
+        n_frames: t,
+        n_particles: n,
+    }
 }
 
 /// The frames of `traj` cut in time: the first `fractions[0]` train, the next
 /// `fractions[1]` validate, the rest test (a part with no frames has no sequence).
-fn split_in_time(
-    traj: &crate::trajectory::Trajectory,
-    fractions: [f64; 2],
-) -> Result<[Split; 3], DataError> {
+fn split_in_time(traj: &Trajectory, fractions: [f64; 2]) -> Result<[Split; 3], DataError> {
     let (t, n, dim) = traj.shape;
     let [f_train, f_valid] = fractions;
     if !(f_train > 0.0 && f_valid >= 0.0 && f_train + f_valid <= 1.0) {

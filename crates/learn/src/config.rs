@@ -15,12 +15,14 @@ use crate::error::LearnError;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "format", rename_all = "snake_case", deny_unknown_fields)]
 pub enum DataSource {
-    /// An mrflow dataset directory (one trajectory, split in time).
+    /// An mrflow dataset directory: one trajectory (`sph`), split in time, or a family of
+    /// trajectories (`family`), split by trajectory.
     Mrflow {
-        /// The directory `sph` wrote.
+        /// The directory `sph` or `family` wrote.
         path: PathBuf,
-        /// Fractions of the frames for training and validation; the rest is the test
-        /// part (default: `[0.5, 0.25]`, LagrangeBench's 2:1:1).
+        /// Fractions of the frames of a single trajectory for training and validation; the
+        /// rest is the test part (default: `[0.5, 0.25]`, LagrangeBench's 2:1:1). A family
+        /// is split by trajectory and does not use it.
         #[serde(default = "default_split")]
         split: [f64; 2],
     },
@@ -265,6 +267,9 @@ impl Validate for RunConfig {
 /// File errors (naming the file), or an `hdf5` source in a build without the feature.
 pub fn load_dataset(source: &DataSource, input_frames: usize) -> Result<LearnDataset, LearnError> {
     match source {
+        DataSource::Mrflow { path, .. } if mrflow_data::family::is_family(path) => {
+            Ok(mrflow_data::family::read(path, input_frames + 1)?)
+        }
         DataSource::Mrflow { path, split } => {
             Ok(mrflow_data::mrflow::read(path, *split, input_frames + 1)?)
         }

@@ -98,6 +98,14 @@ pub enum SphError {
     /// Splitting or merging failed (capacity, shapes).
     #[error(transparent)]
     Multires(#[from] mrflow_multires::MultiresError),
+    /// A state file a scene starts from cannot be read or does not fit the scene.
+    #[error("state file {path}: {reason}")]
+    StateFile {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
     /// A checkpoint cannot be read or written.
     #[error("checkpoint {path}: {reason}")]
     Checkpoint {

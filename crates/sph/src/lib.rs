@@ -71,6 +71,8 @@ pub mod simulation;
 pub mod solver;
 /// The solver a scene needs, started or restored.
 pub mod start;
+/// State files a scene may start from.
+pub mod state_file;
 /// Verlet neighbour list.
 pub mod verlet;
 

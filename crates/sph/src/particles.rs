@@ -27,6 +27,28 @@ pub fn jitter(scene: &Scene, positions: &mut [f64], spacing: impl Fn(usize) -> f
     }
 }
 
+/// Displaces every particle by Gaussian noise of standard deviation `std` per axis (length
+/// units), seeded by `seed` (particle by particle, axis by axis, Box-Muller on ChaCha8),
+/// and wraps the result into the periodic box: the random start of a relaxation
+/// ([`crate::scene::Start::Relaxed`]).
+pub fn gaussian_jitter(scene: &Scene, positions: &mut [f64], std: f64, seed: u64) {
+    let dim = scene.dim();
+    let Ok(geometry) = scene.geometry() else {
+        return;
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for x in positions.chunks_exact_mut(dim) {
+        for c in x.iter_mut() {
+            // Box-Muller: u1 in (0, 1] keeps the logarithm finite
+            let u1: f64 = 1.0 - rng.random::<f64>();
+            let u2: f64 = rng.random();
+            let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+            *c += std * z;
+        }
+        geometry.wrap(x);
+    }
+}
+
 /// Sets the scene's initial velocity field (zero when it has none) and, where the field
 /// comes with a pressure, the matching compression of the lattice. Both solvers start
 /// from it.
@@ -112,6 +134,15 @@ impl Particles {
         }
     }
 
+    /// The lattice of [`Particles::lattice`] without its jitter and at rest: the sites
+    /// `(i + 1/2) dx`.
+    pub fn sites(scene: &Scene) -> Self {
+        let mut bare = scene.clone();
+        bare.position_noise = 0.0;
+        bare.initial_velocity = None;
+        Self::lattice(&bare)
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.mass.len()
@@ -173,6 +204,41 @@ mod tests {
             assert!(p.positions[2 * i + 1] > 0.0 && p.positions[2 * i + 1] < 2.0);
         }
         assert_eq!(p.mean_kinetic_energy(), 0.0);
+    }
+
+    #[test]
+    fn gaussian_jitter_has_the_asked_spread_and_is_seeded() {
+        let text = "name: n\nbox: [1.0, 1.0]\nperiodic: [true, true]\ndx: 0.02\n\
+                    fluid: { density: 1.0, viscosity: 0.1, sound_speed: 10.0 }\n\
+                    t_end: 1.0\noutput: { every: 1 }\n";
+        let s = Scene::from_yaml(text, Path::new("n.yaml"), &[]).unwrap();
+        let sites = Particles::sites(&s);
+        let jittered = |seed| {
+            let mut x = sites.positions.clone();
+            gaussian_jitter(&s, &mut x, 0.005, seed);
+            x
+        };
+        let (a, b, c) = (jittered(3), jittered(3), jittered(4));
+        assert_eq!(a, b, "same seed, same noise");
+        assert_ne!(a, c);
+        // 5000 displacements (minimum image): mean 0 and std 0.005 within 4 standard errors
+        let d: Vec<f64> = a
+            .iter()
+            .zip(&sites.positions)
+            .map(|(x, x0)| {
+                let d = x - x0;
+                d - d.round()
+            })
+            .collect();
+        let n = d.len() as f64;
+        let mean = d.iter().sum::<f64>() / n;
+        let std = (d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+        assert!(mean.abs() < 4.0 * 0.005 / n.sqrt(), "mean {mean}");
+        assert!(
+            (std / 0.005 - 1.0).abs() < 4.0 / (2.0 * n).sqrt(),
+            "std {std}"
+        );
+        assert!(a.iter().all(|x| (0.0..1.0).contains(x)));
     }
 
     #[test]

@@ -212,6 +212,7 @@ mod tests {
             engine: EngineKind::Fused,
             position_noise: 0.0,
             seed: 0,
+            start: None,
             neighbor_skin: 0.3,
         }
     }

@@ -71,6 +71,10 @@ pub struct Scene {
     /// Seed of the random numbers a scene uses (default: `0`).
     #[serde(default)]
     pub seed: u64,
+    /// Where the particles start (see [`Start`]); absent means on the lattice, jittered by
+    /// `position_noise`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<Start>,
     /// Verlet skin of the neighbour list in units of `h` (default: `0.3`): pairs within
     /// `3h + skin` are listed and the list is rebuilt when a particle moved half the skin.
     #[serde(default = "default_skin")]
@@ -152,6 +156,54 @@ pub struct TransportVelocity {
 
 fn default_transport_time_scale() -> f64 {
     0.5
+}
+
+/// Where the particles of a single-resolution scene start, instead of the lattice. Either
+/// way the scene's initial velocity field (and its pre-compression, see
+/// [`crate::particles::initial_velocity`]) is then set on the positions, unless a state
+/// file brings its own velocities.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Start {
+    /// A relaxed random particle set, the start of LagrangeBench's datasets (JAX-SPH's
+    /// `case.mode=rlx`): the lattice displaced by Gaussian noise of standard deviation
+    /// `noise dx` per axis (seeded by `seed`), then `steps` steps of the same box and fluid
+    /// at rest, without body force, with the transport velocity (the scene's section, or
+    /// its defaults) pushing particles from crowded to sparse places until the
+    /// distribution is isotropic and near-uniform.
+    Relaxed {
+        /// Relaxation steps (default `5000`, as JAX-SPH).
+        #[serde(default = "default_relax_steps")]
+        steps: u64,
+        /// Standard deviation of the initial displacement in units of `dx` (default
+        /// `0.25`, LagrangeBench's `r0_noise_factor`).
+        #[serde(default = "default_relax_noise")]
+        noise: f64,
+    },
+    /// Positions (and optionally velocities) from a state file: an `.npz` with
+    /// `positions` `[N, dim]` or `[T, N, dim]` (mrflow's `trajectory.npz` and
+    /// `checkpoint.npz` are such files) and optionally `velocities` of the same shape, or,
+    /// with the `hdf5` feature, a JAX-SPH state (`.h5` with `r` and `u`) or a LagrangeBench
+    /// split file (`.h5`, the first group's `position` `[T, N, dim]`).
+    File {
+        /// The file (relative to the working directory).
+        path: std::path::PathBuf,
+        /// Which frame of a `[T, N, dim]` file (default: the last).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        frame: Option<usize>,
+        /// Take the velocities from the file too (default `false`: the scene's initial
+        /// velocity field, as JAX-SPH's `state0_keys = ["r"]`).
+        #[serde(default)]
+        velocities: bool,
+    },
+}
+
+fn default_relax_steps() -> u64 {
+    5000
+}
+
+fn default_relax_noise() -> f64 {
+    0.25
 }
 
 /// Fluid properties of the weakly compressible model.
@@ -412,6 +464,30 @@ impl Scene {
                 "is a 2D field; the box is 3D",
             )?;
         }
+        match &self.start {
+            Some(Start::Relaxed { steps, noise }) => {
+                Invalid::check(*steps >= 1, "start.steps", steps, "must be at least 1")?;
+                Invalid::check(
+                    noise.is_finite() && (0.0..=1.0).contains(noise),
+                    "start.noise",
+                    noise,
+                    "must be in [0, 1] (units of dx)",
+                )?;
+            }
+            Some(Start::File { path, .. }) => Invalid::check(
+                !path.as_os_str().is_empty(),
+                "start.path",
+                "\"\"",
+                "must name a state file",
+            )?,
+            None => {}
+        }
+        Invalid::check(
+            self.start.is_none() || self.multi_resolution.is_none(),
+            "start.kind",
+            "relaxed/file",
+            "dual-resolution scenes start on their lattice (for now)",
+        )?;
         if let Some(tv) = &self.transport_velocity {
             if let Some(pb) = tv.background_pressure {
                 Invalid::positive("transport_velocity.background_pressure", pb)?;

@@ -10,7 +10,7 @@ use crate::forces::max_norm;
 use crate::kernel::quintic::SUPPORT;
 use crate::particles::Particles;
 use crate::physics::Physics;
-use crate::scene::{EngineKind, Precision, Scene};
+use crate::scene::{EngineKind, Precision, Scene, Start, TransportVelocity};
 use crate::solver::{self, Counters, FINE, Frame, Snapshot, Solver, first_non_finite};
 use crate::verlet::VerletList;
 
@@ -23,6 +23,72 @@ pub const MAX_LOST_DISPLACEMENT: f64 = 0.1;
 /// units in the last place of the box length, so the first steps from rest (where
 /// `dt^2 a` is below an ulp and honestly rounds away) do not count as a stall.
 pub const STALL_CHECK_AFTER_ULPS: f64 = 10.0;
+
+/// The particles a single-resolution scene starts from: its lattice, a relaxed random set
+/// or a state file ([`Start`]), with the scene's initial velocity set on them.
+///
+/// # Errors
+/// A state file that cannot be read or does not fit the scene; a relaxation that fails
+/// (as a run would).
+pub fn initial_particles(scene: &Scene, device: &Device) -> Result<Particles, SphError> {
+    match &scene.start {
+        None => Ok(Particles::lattice(scene)),
+        Some(Start::Relaxed { steps, noise }) => relaxed(scene, *steps, *noise, device),
+        Some(Start::File {
+            path,
+            frame,
+            velocities,
+        }) => {
+            let mut p = crate::state_file::read(scene, path, *frame)?;
+            if !velocities {
+                crate::particles::initial_velocity(scene, &mut p.positions, &mut p.velocities);
+            }
+            Ok(p)
+        }
+    }
+}
+
+/// [`Start::Relaxed`]: the lattice sites displaced by Gaussian noise, then `steps` steps
+/// of the fluid at rest with the transport velocity and no body force; the initial
+/// velocity field is set on the relaxed positions.
+fn relaxed(scene: &Scene, steps: u64, noise: f64, device: &Device) -> Result<Particles, SphError> {
+    let mut rest = scene.clone();
+    rest.start = None;
+    rest.initial_velocity = None;
+    rest.body_force = None;
+    rest.position_noise = 0.0;
+    rest.transport_velocity = Some(
+        scene
+            .transport_velocity
+            .clone()
+            .unwrap_or(TransportVelocity {
+                background_pressure: None,
+                time_scale: 0.5,
+            }),
+    );
+    // the step count, not the clock, ends a relaxation
+    rest.t_end = f64::MAX;
+    let mut particles = Particles::sites(&rest);
+    crate::particles::gaussian_jitter(
+        &rest,
+        &mut particles.positions,
+        noise * scene.dx,
+        scene.seed,
+    );
+    let mut sim = Simulation::from_particles(&rest, particles, 0, 0.0, device)?;
+    for _ in 0..steps {
+        sim.advance()?;
+    }
+    let mut relaxed = sim.particles()?;
+    tracing::debug!(
+        steps,
+        time = sim.time,
+        mean_kinetic_energy = relaxed.mean_kinetic_energy(),
+        "relaxed"
+    );
+    crate::particles::initial_velocity(scene, &mut relaxed.positions, &mut relaxed.velocities);
+    Ok(relaxed)
+}
 
 /// A running simulation of one scene.
 pub struct Simulation {
@@ -45,10 +111,14 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// Starts the scene from its initial lattice on `device` (used by the tensor engine;
-    /// the fused engine runs on the host).
+    /// Starts the scene from its initial state ([`initial_particles`]) on `device` (used
+    /// by the tensor engine; the fused engine runs on the host).
+    ///
+    /// # Errors
+    /// See [`initial_particles`] and [`Simulation::from_particles`].
     pub fn new(scene: &Scene, device: &Device) -> Result<Self, SphError> {
-        Self::from_particles(scene, Particles::lattice(scene), 0, 0.0, device)
+        let particles = initial_particles(scene, device)?;
+        Self::from_particles(scene, particles, 0, 0.0, device)
     }
 
     /// Continues the scene from a given state (a checkpoint).
