@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use mrflow_data::lagrangebench::{METADATA, read, read_meta, read_split, write};
+use mrflow_data::lagrangebench::{METADATA, read, read_meta, read_split, write, write_splits};
 use mrflow_data::{LearnDataset, SplitName};
 use mrflow_graphs::BodyForce as ExternalForce;
 
@@ -232,6 +232,25 @@ fn round_trip_is_identical_for_both_datasets() {
         assert_identical(&first, &read(&out).unwrap());
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+#[test]
+fn writing_one_split_leaves_no_empty_split_files() {
+    // LagrangeBench's H5Dataset fails on a split file without trajectories (it reads
+    // `00000/position`), so a rollout's predicted split is written alone
+    let ds = read(&rpf()).unwrap();
+    let dir = temp_dir("one-split");
+    write(&dir, &ds).unwrap();
+    let mut only_test = ds.clone();
+    only_test.train = Default::default();
+    only_test.valid = Default::default();
+    write_splits(&dir, &only_test, &[SplitName::Test]).unwrap();
+    assert!(!dir.join("train.h5").exists() && !dir.join("valid.h5").exists());
+    let meta = read_meta(&dir).unwrap();
+    assert_eq!(read_split(&dir, SplitName::Test, &meta).unwrap(), ds.test);
+    let err = format!("{:#}", read(&dir).unwrap_err());
+    assert!(err.contains("train.h5") && err.contains("missing"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

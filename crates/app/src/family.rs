@@ -3,7 +3,7 @@
 //! ranges, split by trajectory into train/valid/test, written in mrflow's layout and in
 //! LagrangeBench's ([`mrflow_data::family`] describes the directory).
 //!
-//! Every member is one run of [`run_scene`], so it flushes atomically and resumes on its
+//! Every member is one run of [`crate::simulate::run_scene`], so it flushes atomically and resumes on its
 //! own; the family resumes by skipping complete members and resuming the partial ones.
 //! Members are run by `jobs` worker threads (the force loops inside share rayon's pool).
 
@@ -191,8 +191,98 @@ pub struct FamilySummary {
     pub jobs: usize,
     /// Whether the LagrangeBench layout was written.
     pub lagrangebench: bool,
+    /// For a Taylor-Green scene: the kinetic energy against the analytic decay, over the
+    /// complete members.
+    pub kinetic_energy: Option<EnergyReport>,
     /// The family directory.
     pub dir: PathBuf,
+}
+
+/// The members' mean kinetic energy per unit mass against the analytic Taylor-Green
+/// decay `0.25 U^2 exp(-16 pi^2 nu t)`.
+#[derive(Clone, Debug, Serialize)]
+pub struct EnergyReport {
+    /// Members measured (the complete ones).
+    pub members: usize,
+    /// `(E - E_exact) / E_exact` at t = 1, 2 (those before t_end) and t_end (the frame
+    /// nearest each), over the members.
+    pub relative_error: Vec<EnergyAt>,
+}
+
+/// The relative kinetic-energy error at one time, over the members.
+#[derive(Clone, Debug, Serialize)]
+pub struct EnergyAt {
+    /// Time of the frame.
+    pub time: f64,
+    /// Mean, standard deviation and range over the members.
+    pub spread: mrflow_learn::evaluate::Spread,
+}
+
+/// [`EnergyReport`] of the complete members of a Taylor-Green family (`None` for other
+/// scenes or before any member is complete).
+///
+/// # Errors
+/// When a complete member's trajectory cannot be read.
+pub fn energy_report(
+    out: &Path,
+    members: &[Member],
+    scene: &Scene,
+) -> Result<Option<EnergyReport>> {
+    let Some(mrflow_sph::scene::InitialVelocity::TaylorGreen { amplitude }) =
+        scene.initial_velocity
+    else {
+        return Ok(None);
+    };
+    let nu = scene.kinematic_viscosity();
+    let mut times: Vec<f64> = [1.0, 2.0]
+        .into_iter()
+        .filter(|&t| t < scene.t_end)
+        .collect();
+    times.push(scene.t_end);
+    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); times.len()];
+    let mut at = vec![f64::NAN; times.len()];
+    let mut measured = 0;
+    for m in members.iter().filter(|m| is_complete(&m.dir(out))) {
+        let path = m.dir(out).join(mrflow_data::trajectory::TRAJECTORY);
+        let traj = mrflow_data::read_trajectory(&path)?;
+        let (_, n, dim) = traj.shape;
+        let total: f64 = traj.mass.iter().sum();
+        for (k, &t) in times.iter().enumerate() {
+            let Some(f) = (0..traj.times.len()).min_by(|&a, &b| {
+                (traj.times[a] - t)
+                    .abs()
+                    .total_cmp(&(traj.times[b] - t).abs())
+            }) else {
+                continue;
+            };
+            let v = &traj.velocities[f * n * dim..(f + 1) * n * dim];
+            let e: f64 = v
+                .chunks_exact(dim)
+                .zip(&traj.mass)
+                .map(|(v, m)| 0.5 * m * v.iter().map(|x| x * x).sum::<f64>())
+                .sum::<f64>()
+                / total;
+            let exact =
+                mrflow_sph::analytic::taylor_green_kinetic_energy(traj.times[f], amplitude, nu);
+            errors[k].push(e / exact - 1.0);
+            at[k] = traj.times[f];
+        }
+        measured += 1;
+    }
+    if measured == 0 {
+        return Ok(None);
+    }
+    Ok(Some(EnergyReport {
+        members: measured,
+        relative_error: errors
+            .into_iter()
+            .zip(at)
+            .map(|(e, time)| EnergyAt {
+                time,
+                spread: mrflow_learn::evaluate::Spread::of(e),
+            })
+            .collect(),
+    }))
 }
 
 /// Loads every member's scene (so a bad override or drawn value fails before any work).
@@ -304,6 +394,7 @@ pub fn run_family(
     let complete = members.iter().all(|m| is_complete(&m.dir(opts.out)));
     let lagrangebench = complete && write_lagrangebench(opts.out)?;
     walls.sort_by(f64::total_cmp);
+    let kinetic_energy = energy_report(opts.out, &members, &scenes[0])?;
     Ok(FamilySummary {
         outcome: if complete {
             Outcome::Complete
@@ -318,6 +409,7 @@ pub fn run_family(
             .then(|| [walls[walls.len() / 2], walls[0], walls[walls.len() - 1]]),
         jobs: opts.jobs,
         lagrangebench,
+        kinetic_energy,
         dir: opts.out.to_path_buf(),
     })
 }

@@ -41,3 +41,32 @@ pub fn init_logging() {
         .with_writer(std::io::stderr)
         .try_init();
 }
+
+/// A flag that Ctrl-C sets, for long jobs that stop cleanly and resume.
+///
+/// # Errors
+/// When the handler cannot be installed (one per process).
+pub fn interrupt_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use anyhow::Context;
+    let interrupt = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = interrupt.clone();
+    ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::SeqCst))
+        .context("installing the Ctrl-C handler")?;
+    Ok(interrupt)
+}
+
+/// The command that resumes an interrupted job: `binary input --out out --set ...
+/// --resume` (resuming needs the same input and overrides).
+pub fn resume_command(
+    binary: &str,
+    input: &std::path::Path,
+    out: &std::path::Path,
+    overrides: &[String],
+) -> String {
+    let sets: String = overrides.iter().map(|o| format!(" --set '{o}'")).collect();
+    format!(
+        "{binary} {} --out {}{sets} --resume",
+        input.display(),
+        out.display()
+    )
+}

@@ -3,7 +3,7 @@
 //! datasets are.
 //!
 //! Layout of a family directory (the `family` binary writes it):
-//! - `family.json` ([`FamilyIndex`]): the members, their seeds and scene overrides, the
+//! - `family.json` ([`FamilyIndex`](crate::family::FamilyIndex)): the members, their seeds and scene overrides, the
 //!   configuration that made them;
 //! - `mrflow/{train,valid,test}/NNNNN/`: one mrflow trajectory directory per member
 //!   ([`crate::trajectory`]), resumable on its own;

@@ -494,6 +494,16 @@ fn read_particle_types(
 /// # Errors
 /// When `ds` holds something [`read`] would reject, or a file cannot be written.
 pub fn write(dir: &Path, ds: &LearnDataset) -> Result<(), DataError> {
+    write_splits(dir, ds, &SPLITS)
+}
+
+/// As [`write()`], but only the split files of `splits`; the others are removed if `dir`
+/// has them, so that what is there opens in LagrangeBench's `H5Dataset` (which fails on a
+/// split file without trajectories). Rollouts write their predicted split this way.
+///
+/// # Errors
+/// As [`write()`].
+pub fn write_splits(dir: &Path, ds: &LearnDataset, splits: &[SplitName]) -> Result<(), DataError> {
     validate_for_write(ds)?;
     let write_err = |path: &Path, source| {
         DataError::Write(mrflow_io::WriteError {
@@ -503,7 +513,16 @@ pub fn write(dir: &Path, ds: &LearnDataset) -> Result<(), DataError> {
     };
     fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
     for split in SPLITS {
-        write_split(&split_path(dir, split), ds.split(split), ds.meta.dim)?;
+        let path = split_path(dir, split);
+        if splits.contains(&split) {
+            write_split(&path, ds.split(split), ds.meta.dim)?;
+        } else {
+            match fs::remove_file(&path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(write_err(&path, e)),
+            }
+        }
     }
     let force_path = dir.join(FORCE_PY);
     match force_py(&ds.meta) {

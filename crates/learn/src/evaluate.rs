@@ -552,8 +552,8 @@ fn write_outputs(
 }
 
 /// The predicted trajectories (input frames, then predictions) in the LagrangeBench layout
-/// under `out/predicted/`, in the slot of the rolled-out split, so every reader of the
-/// dataset reads them.
+/// under `out/predicted/`: `metadata.json` and the rolled-out split's file alone, which
+/// LagrangeBench's `H5Dataset` opens for that split.
 #[cfg(feature = "hdf5")]
 fn write_predicted(
     out: &Path,
@@ -572,9 +572,10 @@ fn write_predicted(
         SplitName::Valid => pred.valid = predicted,
         SplitName::Test => pred.test = predicted,
     }
-    Ok(mrflow_data::lagrangebench::write(
+    Ok(mrflow_data::lagrangebench::write_splits(
         &out.join("predicted"),
         &pred,
+        &[split],
     )?)
 }
 

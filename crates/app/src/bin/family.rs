@@ -3,10 +3,8 @@
 //! and LagrangeBench's layouts.
 
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Parser;
 
 use mrflow_app::device::DeviceArg;
@@ -52,10 +50,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let config = FamilyConfig::load(&args.family, &args.overrides)?;
     let device = args.device.device()?;
-    let interrupt = Arc::new(AtomicBool::new(false));
-    let flag = interrupt.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("installing the Ctrl-C handler")?;
+    let interrupt = mrflow_app::interrupt_flag()?;
     let opts = FamilyOptions {
         out: &args.out,
         resume: args.resume,
@@ -77,15 +72,9 @@ fn main() -> Result<()> {
         "done"
     );
     if summary.outcome == Outcome::Interrupted {
-        let sets: String = args
-            .overrides
-            .iter()
-            .map(|o| format!(" --set '{o}'"))
-            .collect();
         eprintln!(
-            "interrupted; continue with: family {} --out {}{sets} --resume",
-            args.family.display(),
-            args.out.display()
+            "interrupted; continue with: {}",
+            mrflow_app::resume_command("family", &args.family, &args.out, &args.overrides)
         );
         std::process::exit(130);
     }

@@ -2,10 +2,8 @@
 //! and pictures.
 
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Parser;
 
 use mrflow_app::device::DeviceArg;
@@ -58,10 +56,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let scene = Scene::load(&args.scene, &args.overrides)?;
     let device = args.device.device()?;
-    let interrupt = Arc::new(AtomicBool::new(false));
-    let flag = interrupt.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("installing the Ctrl-C handler")?;
+    let interrupt = mrflow_app::interrupt_flag()?;
     let opts = RunOptions {
         resume: args.resume,
         interrupt,
@@ -83,17 +78,10 @@ fn main() -> Result<()> {
         "done"
     );
     if summary.outcome == Outcome::Interrupted {
-        // resuming needs the same scene and overrides
-        let sets: String = args
-            .overrides
-            .iter()
-            .map(|o| format!(" --set '{o}'"))
-            .collect();
         eprintln!(
-            "interrupted after {} steps; continue with: sph {} --out {}{sets} --resume",
+            "interrupted after {} steps; continue with: {}",
             summary.steps,
-            args.scene.display(),
-            args.out.display()
+            mrflow_app::resume_command("sph", &args.scene, &args.out, &args.overrides)
         );
         std::process::exit(130);
     }

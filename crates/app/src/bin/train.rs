@@ -2,10 +2,8 @@
 //! into a self-contained run directory.
 
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::Parser;
 
 use mrflow_app::device::DeviceArg;
@@ -63,10 +61,7 @@ fn main() -> Result<()> {
         (None, false) => bail!("give a run configuration, or --resume to continue --out"),
     };
     let device = args.device.device()?;
-    let interrupt = Arc::new(AtomicBool::new(false));
-    let flag = interrupt.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("installing the Ctrl-C handler")?;
+    let interrupt = mrflow_app::interrupt_flag()?;
     let summary = train_gns(
         &cfg,
         &TrainOptions {
