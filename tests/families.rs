@@ -258,3 +258,27 @@ fn relaxation_spreads_a_noisy_particle_set_and_keeps_it_at_rest() {
     // is set on the relaxed positions (none here)
     assert!(relaxed.velocities.iter().all(|&v| v == 0.0));
 }
+
+#[test]
+fn relaxation_survives_particles_that_start_almost_on_top_of_each_other() {
+    // Gaussian jitter of one dx puts pairs closer than 0.1 dx: the first relaxation steps
+    // see pressure forces far above the flow's, which the scene's fixed dt (4e-4, set for
+    // the vortex) does not resolve; the relaxation chooses its own step by eq. (17)
+    let dev = common::cpu();
+    for seed in 0..4 {
+        let scene = common::scene(
+            "tgv2d",
+            &[
+                "dx=0.05",
+                "position_noise=0",
+                "start={kind: relaxed, steps: 200, noise: 0.5}",
+                &format!("seed={seed}"),
+            ],
+        );
+        let p = initial_particles(&scene, &dev).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let closest = nearest(&p.positions)
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+        assert!(closest > 0.5 * 0.05, "seed {seed}: closest pair {closest}");
+    }
+}

@@ -49,8 +49,9 @@ pub fn initial_particles(scene: &Scene, device: &Device) -> Result<Particles, Sp
 }
 
 /// [`Start::Relaxed`]: the lattice sites displaced by Gaussian noise, then `steps` steps
-/// of the fluid at rest with the transport velocity and no body force; the initial
-/// velocity field is set on the relaxed positions.
+/// (of the largest time step eq. (17) allows) of the fluid at rest with the transport
+/// velocity and no body force; the initial velocity field is set on the relaxed
+/// positions.
 fn relaxed(scene: &Scene, steps: u64, noise: f64, device: &Device) -> Result<Particles, SphError> {
     let mut rest = scene.clone();
     rest.start = None;
@@ -66,8 +67,10 @@ fn relaxed(scene: &Scene, steps: u64, noise: f64, device: &Device) -> Result<Par
                 time_scale: 0.5,
             }),
     );
-    // the step count, not the clock, ends a relaxation
+    // the step count, not the clock, ends a relaxation; its step is eq. (17)'s, because
+    // particles that start close see forces a fixed step made for the flow does not resolve
     rest.t_end = f64::MAX;
+    rest.dt = None;
     let mut particles = Particles::sites(&rest);
     crate::particles::gaussian_jitter(
         &rest,
