@@ -388,3 +388,33 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+#[test]
+fn a_validation_split_without_a_long_enough_window_stops_before_training() {
+    // the valid part holds 12 frames; 6 input + 20 steps need 26
+    let cfg = config(20, "");
+    let mut cfg = cfg;
+    cfg.schedule.validate_every = 5;
+    cfg.schedule.validation_steps = 20;
+    let dir = common::temp_dir("learned-no-valid-window");
+    let run_dir = dir.join("run");
+    let device = common::cpu();
+    let err = train(
+        &cfg,
+        &TrainOptions {
+            run: &run_dir,
+            resume: false,
+            device: &device,
+            interrupt: Arc::new(AtomicBool::new(false)),
+            max_steps: None,
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("valid split") && err.contains("12 frames") && err.contains("= 26 frames"),
+        "{err}"
+    );
+    assert!(!run_dir.exists(), "nothing written before the error");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,5 +1,5 @@
 //! What the binaries show of learning: a progress bar and `loss.png` while training, and
-//! `error.png` and `snapshots_<k>.png` after a rollout.
+//! `error.png`, `energy.png` and `snapshots_<k>.png` after a rollout.
 
 use std::path::Path;
 
@@ -7,6 +7,7 @@ use anyhow::Result;
 use indicatif::ProgressBar;
 
 use mrflow_data::DatasetMeta;
+use mrflow_learn::evaluate::WindowReport;
 use mrflow_learn::run::{MetricLine, RunDir};
 use mrflow_learn::train::Monitor;
 use mrflow_learn::{Rollout, RolloutReport};
@@ -67,7 +68,9 @@ impl Monitor for TrainProgress {
     }
 }
 
-/// `error.png` and `snapshots_<k>.png` of a rollout into `out`.
+/// `error.png` (position MSE against rollout step, the constant-velocity baseline's mean
+/// beside it), `energy.png` (kinetic energy of prediction and truth) and
+/// `snapshots_<k>.png` of a rollout into `out`.
 ///
 /// # Errors
 /// When a picture cannot be written.
@@ -84,7 +87,8 @@ pub fn rollout_pictures(out: &Path, rollout: &Rollout) -> Result<()> {
             steps,
         )?;
     }
-    error_plot(&out.join("error.png"), &rollout.report)
+    error_plot(&out.join("error.png"), &rollout.report)?;
+    energy_plot(&out.join("energy.png"), &rollout.report)
 }
 
 /// Redraws `loss.png` from `metrics.jsonl`.
@@ -158,35 +162,74 @@ fn error_plot(path: &Path, report: &RolloutReport) -> Result<()> {
         })
         .collect();
     if report.windows.len() > 1 {
-        let steps = report
-            .windows
-            .iter()
-            .map(|w| w.mse_per_step.len())
-            .min()
-            .unwrap_or(0);
-        let mean: Vec<f64> = (0..steps)
-            .map(|s| {
-                report
-                    .windows
-                    .iter()
-                    .map(|w| w.mse_per_step[s])
-                    .sum::<f64>()
-                    / report.windows.len() as f64
-            })
-            .collect();
         series.push(Series {
             label: format!("mean over {} windows", report.windows.len()),
-            points: curve(&mean),
+            points: curve(&mean_curve(report, |w| &w.mse_per_step)),
             mark: Mark::LineDots,
             colour: Some(0),
         });
     }
+    series.push(Series {
+        label: "constant velocity, mean".into(),
+        points: curve(&mean_curve(report, |w| &w.baseline_mse_per_step)),
+        mark: Mark::Line,
+        colour: Some(3),
+    });
     line_plot(
         path,
         &LinePlot {
             title: "rollout position error",
             x_label: "rollout step",
             y_label: "position MSE [length^2]",
+            log_y: true,
+            series: &series,
+        },
+    )?;
+    Ok(())
+}
+
+/// The mean over the windows of a per-step curve, as long as the shortest window's.
+fn mean_curve(report: &RolloutReport, curve: impl Fn(&WindowReport) -> &Vec<f64>) -> Vec<f64> {
+    let w = &report.windows;
+    let steps = w.iter().map(|w| curve(w).len()).min().unwrap_or(0);
+    (0..steps)
+        .map(|s| w.iter().map(|w| curve(w)[s]).sum::<f64>() / w.len() as f64)
+        .collect()
+}
+
+/// The kinetic energy of prediction (solid) and truth (dots) of up to
+/// [`PLOTTED_WINDOWS`] windows against the frame of their trajectory.
+fn energy_plot(path: &Path, report: &RolloutReport) -> Result<()> {
+    let shown = mrflow_learn::evenly_spaced(report.windows.len(), PLOTTED_WINDOWS);
+    let mut series = Vec::new();
+    for (c, &i) in shown.iter().enumerate() {
+        let w = &report.windows[i];
+        let at = |s: usize| (w.start + report.input_frames + s) as f64;
+        let (pred, truth): (Vec<_>, Vec<_>) = w
+            .kinetic_energy
+            .iter()
+            .map(|&(s, p, t)| ((at(s), p), (at(s), t)))
+            .unzip();
+        let name = format!("trajectory {}, frame {}", w.trajectory, w.start);
+        series.push(Series {
+            label: format!("{name}: prediction"),
+            points: pred,
+            mark: Mark::Line,
+            colour: Some(c),
+        });
+        series.push(Series {
+            label: format!("{name}: truth"),
+            points: truth,
+            mark: Mark::Dots,
+            colour: Some(c),
+        });
+    }
+    line_plot(
+        path,
+        &LinePlot {
+            title: "kinetic energy",
+            x_label: "frame",
+            y_label: "kinetic energy (LagrangeBench normalisation)",
             log_y: true,
             series: &series,
         },

@@ -449,3 +449,41 @@ impl Validation {
         report
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A jittered RPF lattice with every particle at the analytic velocity of time `t`,
+    /// scaled by `scale`.
+    fn exact(t: f64, scale: f64) -> (Particles, Scene) {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../configs/scenes/rpf2d.yaml");
+        let scene = Scene::load(&path, &["position_noise=0.3".into()]).unwrap();
+        let mut p = Particles::lattice(&scene);
+        let nu = scene.kinematic_viscosity();
+        for i in 0..p.len() {
+            let y = p.positions[2 * i + 1];
+            p.velocities[2 * i] = scale * reverse_poiseuille_ux(y, t, 1.0, nu, 1.0);
+            p.velocities[2 * i + 1] = 0.0;
+        }
+        (p, scene)
+    }
+
+    #[test]
+    fn exact_velocities_give_zero_profile_error_and_a_scaled_field_its_scale() {
+        for t in [0.1, 1.0, 10.0] {
+            let (p, scene) = exact(t, 1.0);
+            let prof = rpf_profile(&p, &scene, t, PROFILE_BINS).unwrap();
+            assert!(prof.rel_l2 < 1e-12, "t = {t}: {}", prof.rel_l2);
+            assert_eq!(prof.y.len(), PROFILE_BINS);
+            let (q, _) = exact(t, 1.1);
+            let prof = rpf_profile(&q, &scene, t, PROFILE_BINS).unwrap();
+            assert!(
+                (prof.rel_l2 - 0.1).abs() < 1e-12,
+                "t = {t}: {}",
+                prof.rel_l2
+            );
+        }
+    }
+}

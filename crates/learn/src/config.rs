@@ -34,6 +34,16 @@ pub enum DataSource {
     },
 }
 
+impl DataSource {
+    /// `path (format)`, for messages.
+    pub fn describe(&self) -> String {
+        match self {
+            DataSource::Mrflow { path, .. } => format!("{} (mrflow)", path.display()),
+            DataSource::Lagrangebench { path } => format!("{} (LagrangeBench)", path.display()),
+        }
+    }
+}
+
 fn default_split() -> [f64; 2] {
     [0.5, 0.25]
 }

@@ -81,11 +81,16 @@ pub struct WindowReport {
     pub ekin_mse: f64,
     /// `(step, Sinkhorn divergence)` every `metrics_stride` steps.
     pub sinkhorn: Vec<(usize, f64)>,
+    /// `(step, predicted, true)` kinetic energy every `metrics_stride` steps (LagrangeBench's
+    /// normalisation, see [`mrflow_metrics::kinetic_energy`]).
+    pub kinetic_energy: Vec<(usize, f64, f64)>,
     /// Constant-velocity extrapolation of the same window, MSE over the first 5 steps: a
     /// baseline any model must beat.
     pub baseline_mse5: f64,
     /// The same over the first 20 steps.
     pub baseline_mse20: f64,
+    /// The baseline's position MSE per step, over the whole window.
+    pub baseline_mse_per_step: Vec<f64>,
     /// Wall milliseconds per rollout step (graph build + forward + integration).
     pub ms_per_step: f64,
 }
@@ -466,9 +471,8 @@ fn roll_one(
         })?;
     let ms = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
     let m = measure(ds, &pred, truth, n, Some(opts.metrics_stride))?;
-    let base_steps = steps.min(20);
-    let base = constant_velocity(history, n, dim, base_steps, sim.periodic_box());
-    let b = measure(ds, &base, &truth[..base_steps * len], n, None)?;
+    let base = constant_velocity(history, n, dim, steps, sim.periodic_box());
+    let b = measure(ds, &base, truth, n, None)?;
     let report = WindowReport {
         trajectory: w.trajectory,
         start: w.start,
@@ -485,9 +489,16 @@ fn roll_one(
             .copied()
             .zip(m.sinkhorn_per_step.iter().copied())
             .collect(),
+        kinetic_energy: m
+            .metric_steps
+            .iter()
+            .zip(m.ekin_pred.iter().zip(&m.ekin_true))
+            .map(|(&s, (&p, &t))| (s, p, t))
+            .collect(),
         mse_per_step: m.mse_per_step,
         baseline_mse5: horizon(&b.mse_per_step, 5),
         baseline_mse20: horizon(&b.mse_per_step, 20),
+        baseline_mse_per_step: b.mse_per_step,
         ms_per_step: ms,
     };
     let out = RolledOut {

@@ -16,6 +16,7 @@ use std::time::Instant;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use mrflow_data::loader::{BatchSource, Loader, estimate_capacity};
+use mrflow_data::{LearnDataset, SplitName};
 
 use crate::config::{RunConfig, load_dataset};
 use crate::error::LearnError;
@@ -96,6 +97,7 @@ pub fn train_gns(
 ) -> Result<TrainSummary, LearnError> {
     let run = RunDir::new(opts.run);
     let ds = Arc::new(load_dataset(&cfg.data.source, cfg.data.input_frames)?);
+    check_validation_windows(cfg, &ds)?;
     let d = &cfg.data;
     let capacity = estimate_capacity(
         &ds.meta,
@@ -135,6 +137,30 @@ pub fn train_gns(
         cfg.schedule.validation_windows,
     );
     fit(&objective, cfg, Arc::new(source), opts, monitor)
+}
+
+/// A run that validates needs a validation window of `input_frames + validation_steps`
+/// frames; without one it would train blind, so it stops before the first step.
+fn check_validation_windows(cfg: &RunConfig, ds: &LearnDataset) -> Result<(), LearnError> {
+    let s = &cfg.schedule;
+    if s.validate_every == 0 {
+        return Ok(());
+    }
+    let need = cfg.data.input_frames + s.validation_steps.max(1);
+    let valid = &ds.split(SplitName::Valid).sequences;
+    let longest = valid.iter().map(|q| q.n_frames).max().unwrap_or(0);
+    if longest >= need {
+        return Ok(());
+    }
+    Err(LearnError::Data(mrflow_data::DataError::unusable(
+        format!("the valid split of {}", cfg.data.source.describe()),
+        format!(
+            "{} trajectories, the longest of {longest} frames: no validation window of \
+             input_frames + schedule.validation_steps = {need} frames; lower \
+             schedule.validation_steps or set schedule.validate_every: 0",
+            valid.len()
+        ),
+    )))
 }
 
 /// The optimiser of `cfg`: Adam (epsilon 1e-8), with gradient-norm clipping if asked.
