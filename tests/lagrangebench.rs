@@ -415,6 +415,7 @@ fn training_reads_the_lagrangebench_rpf_dataset() {
             device: &device,
             interrupt: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
             max_steps: None,
+            engine: mrflow_learn::Engine::Auto,
         },
         &mut mrflow_learn::Silent,
     )

@@ -83,6 +83,7 @@ fn run(cfg: &RunConfig, dir: &Path, resume: bool, max_steps: Option<u64>) -> Tra
             device: &device,
             interrupt: Arc::new(AtomicBool::new(false)),
             max_steps,
+            engine: mrflow_learn::Engine::Auto,
         },
     )
     .unwrap_or_else(|e| panic!("{e:#}"))
@@ -287,6 +288,7 @@ fn bad_run_configs_name_the_key() {
             device: &device,
             interrupt: Arc::new(AtomicBool::new(false)),
             max_steps: None,
+            engine: mrflow_learn::Engine::Auto,
         },
     )
     .expect_err("no dataset");
@@ -317,6 +319,7 @@ fn training_and_rollout_on_wgpu_match_the_cpu() {
                 device,
                 interrupt: Arc::new(AtomicBool::new(false)),
                 max_steps,
+                engine: mrflow_learn::Engine::Auto,
             },
         )
         .unwrap_or_else(|e| panic!("{e:#}"));
@@ -407,6 +410,7 @@ fn a_validation_split_without_a_long_enough_window_stops_before_training() {
             device: &device,
             interrupt: Arc::new(AtomicBool::new(false)),
             max_steps: None,
+            engine: mrflow_learn::Engine::Auto,
         },
     )
     .unwrap_err()

@@ -63,3 +63,25 @@ pub fn available() -> Vec<DeviceArg> {
     }
     v
 }
+
+/// How the network runs (the `--engine` flag; see [`mrflow_learn::Engine`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EngineArg {
+    /// `fused` on the flex CPU device, `burn` elsewhere.
+    Auto,
+    /// Burn's tensor operations (and autodiff), on any device.
+    Burn,
+    /// The encoder and processor on the host: tile by tile in rollouts, with a hand-written
+    /// backward pass in training; the flex device only.
+    Fused,
+}
+
+impl From<EngineArg> for mrflow_learn::Engine {
+    fn from(e: EngineArg) -> Self {
+        match e {
+            EngineArg::Auto => Self::Auto,
+            EngineArg::Burn => Self::Burn,
+            EngineArg::Fused => Self::Fused,
+        }
+    }
+}

@@ -8,7 +8,8 @@
 //! `nodes [n_node, f_node]`, `edges [n_edge, f_edge]`, `senders`, `receivers [n_edge]`.
 //! Padding edges point at a padding node, so indices are always in bounds and aggregation
 //! is a plain sum. Losses take a `mask [n_node]` of 1 for real nodes and 0 for padding.
-//! [`fused`] evaluates the encoder and processor tile by tile on the CPU for rollouts.
+//! [`fused`] evaluates the encoder and processor tile by tile on the CPU for rollouts;
+//! [`backprop`] differentiates them by hand on the CPU for training.
 //! Depends on Burn, gemm (burn-flex's matrix kernels) and `mrflow-graphs`; it knows nothing
 //! of files, datasets or the command line (`mrflow-learn` does).
 //!
@@ -44,6 +45,9 @@
 
 /// Sum aggregation of edge messages onto receivers, chunked for wgpu.
 pub mod aggregate;
+/// The encoder and processor's forward pass with a tape and its backward pass on the CPU,
+/// for training.
+pub mod backprop;
 /// The decoder: a mean MLP and an optional Cholesky head.
 pub mod decoder;
 /// The encoder: node and edge MLPs to the latent size.

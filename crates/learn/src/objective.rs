@@ -7,10 +7,12 @@
 use std::sync::Arc;
 
 use burn::module::Module;
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use mrflow_data::{LearnDataset, SplitName};
-use mrflow_graphs::GraphsTuple;
-use mrflow_layers::{DecoderKind, Gns, GnsConfig, gaussian_nll, masked_mse};
+use mrflow_graphs::{GraphsTuple, HostGraph};
+use mrflow_layers::backprop::HostGns;
+use mrflow_layers::{DecoderKind, Gns, GnsConfig, GnsOutput, gaussian_nll, masked_mse};
 use mrflow_metrics::horizon;
 
 use crate::error::LearnError;
@@ -36,6 +38,24 @@ pub trait Objective {
     /// Returns `[1]`.
     fn loss(&self, model: &Self::Model, batch: &GraphsTuple) -> Tensor<1>;
 
+    /// The loss of one batch (`host` on the host, `batch` on the training device) and the
+    /// gradient of every parameter. The default differentiates [`Objective::loss`] with
+    /// Burn's autodiff.
+    ///
+    /// # Errors
+    /// When a value cannot be read back from the device.
+    fn gradients(
+        &self,
+        model: &Self::Model,
+        host: &HostGraph,
+        batch: &GraphsTuple,
+    ) -> Result<(f64, GradientsParams), LearnError> {
+        let _ = host;
+        let loss = self.loss(model, batch);
+        let value = f64::from(loss.clone().into_scalar::<f32>());
+        Ok((value, GradientsParams::from_grads(loss.backward(), model)))
+    }
+
     /// A validation measurement of `model` at `step`, on `device` (autodiff off), or
     /// `None` (the default: the objective has none).
     ///
@@ -60,6 +80,7 @@ pub struct NextAcceleration {
     gns: GnsConfig,
     spec: ModelSpec,
     validation: Option<Validation>,
+    host_backward: bool,
 }
 
 /// What [`NextAcceleration`] validates on.
@@ -77,6 +98,29 @@ impl NextAcceleration {
             gns,
             spec,
             validation: None,
+            host_backward: false,
+        }
+    }
+
+    /// Differentiates the encoder and processor on the host ([`HostGns`]) instead of with
+    /// Burn's autodiff: same gradients to float rounding, on the flex CPU device only.
+    pub fn with_host_backward(mut self, on: bool) -> Self {
+        self.host_backward = on;
+        self
+    }
+
+    /// The loss of the network's output `out` for batch `g`.
+    fn loss_of(&self, out: GnsOutput, g: &GraphsTuple) -> Tensor<1> {
+        let target = self.spec.normaliser.normalise_acceleration(
+            g.target_acceleration
+                .clone()
+                .expect("a training batch carries its target (BatchSource always sets it)"),
+        );
+        match (self.gns.decoder, out.cholesky) {
+            (DecoderKind::Gaussian, Some(raw)) => {
+                gaussian_nll(out.mean, raw, target, g.node_mask.clone())
+            }
+            _ => masked_mse(out.mean, target, g.node_mask.clone()),
         }
     }
 
@@ -106,18 +150,64 @@ impl Objective for NextAcceleration {
     }
 
     fn loss(&self, model: &Gns, g: &GraphsTuple) -> Tensor<1> {
-        let out = forward(&self.spec, model, g);
-        let target = self.spec.normaliser.normalise_acceleration(
-            g.target_acceleration
-                .clone()
-                .expect("a training batch carries its target (BatchSource always sets it)"),
-        );
-        match (self.gns.decoder, out.cholesky) {
-            (DecoderKind::Gaussian, Some(raw)) => {
-                gaussian_nll(out.mean, raw, target, g.node_mask.clone())
-            }
-            _ => masked_mse(out.mean, target, g.node_mask.clone()),
+        self.loss_of(forward(&self.spec, model, g), g)
+    }
+
+    fn gradients(
+        &self,
+        model: &Gns,
+        host: &HostGraph,
+        g: &GraphsTuple,
+    ) -> Result<(f64, GradientsParams), LearnError> {
+        if !self.host_backward {
+            let loss = self.loss(model, g);
+            let value = f64::from(loss.clone().into_scalar::<f32>());
+            return Ok((value, GradientsParams::from_grads(loss.backward(), model)));
         }
+        // the encoder and processor forward and backward on the host
+        // (mrflow_layers::backprop), the decoder and the loss with Burn's autodiff
+        let f = &self.spec.features;
+        let nodes = f.nodes(g, &self.spec.normaliser);
+        let [n_node, _] = nodes.dims();
+        let read = |t: Tensor<2>| -> Result<Vec<f32>, LearnError> {
+            t.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .map_err(|e| LearnError::Readback(format!("{e:?}")))
+        };
+        let net = HostGns::new(model);
+        let (h, tape) = net.forward(
+            &read(nodes)?,
+            &read(f.edges(g))?,
+            &host.senders[..host.n_edge],
+            &host.receivers[..host.n_edge],
+        );
+        let device = g.node_mask.device();
+        let h = Tensor::<2>::from_data(TensorData::new(h, [n_node, net.latent()]), &device)
+            .require_grad();
+        let loss = self.loss_of(model.decoder().forward(h.clone()), g);
+        let value = f64::from(loss.clone().into_scalar::<f32>());
+        let grads = loss.backward();
+        let dh = h
+            .grad(&grads)
+            .ok_or_else(|| LearnError::Readback("no gradient for the latents".into()))?;
+        let dh = read(dh)?;
+        let mut params = GradientsParams::from_grads(grads, model);
+        let inner = Device::flex();
+        for p in net.backward(&tape, &dh) {
+            match p.shape[..] {
+                [d] => params.register(
+                    p.id,
+                    Tensor::<1>::from_data(TensorData::new(p.values, [d]), &inner),
+                ),
+                [a, b] => params.register(
+                    p.id,
+                    Tensor::<2>::from_data(TensorData::new(p.values, [a, b]), &inner),
+                ),
+                _ => unreachable!("parameters are vectors or matrices"),
+            }
+        }
+        Ok((value, params))
     }
 
     fn validate(

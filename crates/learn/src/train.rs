@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::prelude::*;
 use mrflow_data::loader::{BatchSource, Loader, estimate_capacity};
 use mrflow_data::{LearnDataset, SplitName};
@@ -22,6 +22,7 @@ use crate::config::{RunConfig, load_dataset};
 use crate::error::LearnError;
 use crate::objective::{NextAcceleration, Objective};
 use crate::run::{MetricLine, RunDir, State};
+use crate::simulator::Engine;
 use crate::spec::ModelSpec;
 
 /// Edge capacities are estimated from up to this many training frames.
@@ -39,6 +40,10 @@ pub struct TrainOptions<'a> {
     pub interrupt: Arc<AtomicBool>,
     /// Stop (as if interrupted) after this many steps of this invocation.
     pub max_steps: Option<u64>,
+    /// How the network is differentiated: `fused` (and `auto` on the flex CPU device)
+    /// runs the encoder and processor's forward and backward on the host
+    /// ([`mrflow_layers::backprop`]), `burn` with Burn's autodiff.
+    pub engine: Engine,
 }
 
 /// What a training invocation did.
@@ -131,11 +136,13 @@ pub fn train_gns(
         cfg.seed,
         capacity,
     )?;
-    let objective = NextAcceleration::new(cfg.model, spec).with_validation(
-        ds,
-        cfg.schedule.validation_steps,
-        cfg.schedule.validation_windows,
-    );
+    let objective = NextAcceleration::new(cfg.model, spec)
+        .with_validation(
+            ds,
+            cfg.schedule.validation_steps,
+            cfg.schedule.validation_windows,
+        )
+        .with_host_backward(opts.engine.fused_on(opts.device)?);
     fit(&objective, cfg, Arc::new(source), opts, monitor)
 }
 
@@ -336,14 +343,13 @@ pub fn fit<O: Objective>(
                 "the loader stopped before step {step}"
             )));
         };
-        let g = batch?.1.to_device(&device);
-        let loss = objective.loss(&model, &g);
-        let value = f64::from(loss.clone().into_scalar::<f32>());
+        let host = batch?.1;
+        let g = host.to_device(&device);
+        let (value, grads) = objective.gradients(&model, &host, &g)?;
         if !value.is_finite() {
             let run = opts.run.to_path_buf();
             return Err(LearnError::Loss { step, value, run });
         }
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
         let lr = cfg.optimizer.lr_at(step);
         model = optim.step(lr, model, grads);
         step += 1;

@@ -2,7 +2,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::AdamConfig;
 use burn::tensor::{Device, Tensor};
 use serde::Serialize;
 
@@ -40,8 +40,16 @@ pub struct GnsBench {
     pub pieces_ms: [Timing; 4],
     /// Milliseconds of the host graph build (neighbour search, padding).
     pub graph_ms: Timing,
-    /// Milliseconds per training step (forward, backward, Adam).
+    /// Milliseconds per training step (forward, backward, Adam) with Burn's autodiff.
     pub train_ms: Timing,
+    /// The same with the encoder and processor differentiated on the host
+    /// (`mrflow_layers::backprop`), on devices that have it.
+    pub fused_train_ms: Option<Timing>,
+    /// Seconds per training step of the default engine (`auto`: the host backward on
+    /// flex, Burn's autodiff elsewhere): median and range over the repeats.
+    pub train_step_s: Timing,
+    /// Seconds per rollout step of the default engine (`auto`: fused on flex).
+    pub rollout_step_s: Timing,
 }
 
 /// LagrangeBench's RPF-2D connectivity radius.
@@ -198,17 +206,19 @@ fn time_fused_latents(
     })
 }
 
-/// Milliseconds of a training step (forward, backward, Adam) on `host` with a target.
+/// Milliseconds of a training step (forward, backward, Adam) on `host` with a target, the
+/// encoder and processor differentiated on the host when `host_backward`.
 fn time_training(
     gns: GnsConfig,
     spec: ModelSpec,
     host: &HostGraph,
     device: &Device,
     repeats: usize,
+    host_backward: bool,
 ) -> Result<Timing> {
     let ad = device.clone().autodiff();
     ad.seed(0);
-    let objective = NextAcceleration::new(gns, spec);
+    let objective = NextAcceleration::new(gns, spec).with_host_backward(host_backward);
     let mut model = Some(objective.init(&ad)?);
     let mut host = host.clone();
     host.target_acceleration = Some(vec![1e-4; host.capacity.nodes * 2]);
@@ -220,9 +230,7 @@ fn time_training(
         let m = model
             .take()
             .context("the model is put back after every step")?;
-        let loss = objective.loss(&m, &g);
-        let _: f32 = loss.clone().into_scalar();
-        let grads = GradientsParams::from_grads(loss.backward(), &m);
+        let (_, grads) = objective.gradients(&m, &host, &g)?;
         let m = optim.step(1e-4, m, grads);
         let _ = parameter_values(&m).first().copied();
         model = Some(m);
@@ -264,8 +272,20 @@ pub fn bench_gns(gns: GnsConfig, radius: f64, device: &Device, repeats: usize) -
         fused_latents_ms = Some(time_fused_latents(&model, &spec, &host, device, repeats)?);
     }
     let pieces_ms = time_pieces(&model, &spec, &host.to_device(device), repeats);
-    let train_ms = time_training(gns, spec, &host, device, repeats)?;
+    let train_ms = time_training(gns, spec.clone(), &host, device, repeats, false)?;
+    let fused_train_ms = fused::supports(device)
+        .then(|| time_training(gns, spec, &host, device, repeats, true))
+        .transpose()?;
+    let seconds = |t: &Timing| Timing {
+        median: t.median / 1e3,
+        min: t.min / 1e3,
+        max: t.max / 1e3,
+        repeats: t.repeats,
+    };
     Ok(GnsBench {
+        train_step_s: seconds(fused_train_ms.as_ref().unwrap_or(&train_ms)),
+        rollout_step_s: seconds(fused_rollout_ms.as_ref().unwrap_or(&rollout_ms)),
+        fused_train_ms,
         device: format!("{device:?}"),
         nodes: host.n_node,
         edges: host.n_edge,
@@ -285,8 +305,9 @@ pub fn markdown(rows: &[GnsBench]) -> String {
     let mut out = String::from(
         "| device | nodes | edges | params | rollout ms/step (burn) | rollout ms/step (fused) | \
          fused / burn | graph (host) ms | features / encoder / processor / decoder ms (burn) | \
-         encoder + processor ms (fused) | train ms/step | train steps/s | rollout (burn) vs \
-         first | train vs first |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         encoder + processor ms (fused) | train ms/step (burn) | train ms/step (host backward) | \
+         host / burn | train steps/s | rollout (burn) vs first | train vs first |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let range = |t: &Timing| format!("{:.1} ({:.1}-{:.1})", t.median, t.min, t.max);
     let or_dash = |t: Option<&Timing>| t.map_or_else(|| "-".to_string(), range);
@@ -300,7 +321,8 @@ pub fn markdown(rows: &[GnsBench]) -> String {
             .map(|t| format!("{:.1}", t.median))
             .collect();
         out += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.2} | {:.2} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.2} | \
+             {:.2} |\n",
             r.device,
             r.nodes,
             r.edges,
@@ -315,7 +337,12 @@ pub fn markdown(rows: &[GnsBench]) -> String {
             pieces.join(" / "),
             or_dash(r.fused_latents_ms.as_ref()),
             range(&r.train_ms),
-            1e3 / r.train_ms.median,
+            or_dash(r.fused_train_ms.as_ref()),
+            r.fused_train_ms.map_or_else(
+                || "-".into(),
+                |f| format!("{:.3}", f.median / r.train_ms.median)
+            ),
+            1.0 / r.train_step_s.median,
             r.rollout_ms.median / first.rollout_ms.median,
             r.train_ms.median / first.train_ms.median
         );

@@ -64,7 +64,7 @@ enum What {
         #[arg(long, default_value_t = mrflow_app::bench::RPF_BENCHMARK_RADIUS)]
         radius: f64,
         /// The result file.
-        #[arg(long, default_value = "results/bench_gns.json")]
+        #[arg(long, default_value = "results/bench/gns.json")]
         results: PathBuf,
     },
     /// Neighbour search: cell list and k-d tree on uniform random 2D points (periodic unit

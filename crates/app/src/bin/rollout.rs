@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Parser;
 
-use mrflow_app::device::DeviceArg;
+use mrflow_app::device::{DeviceArg, EngineArg};
 use mrflow_app::learned::rollout_pictures;
 use mrflow_app::simulate::styled_bar;
 use mrflow_data::SplitName;
@@ -14,17 +14,6 @@ use mrflow_learn::{Engine, RolloutOptions, Spread, rollout_run};
 /// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
-/// How the network runs (see [`Engine`]).
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum EngineArg {
-    /// `fused` on the flex CPU device, `burn` elsewhere.
-    Auto,
-    /// Burn's tensor operations, on any device.
-    Burn,
-    /// The encoder and processor fused tile by tile on the CPU; the flex device only.
-    Fused,
-}
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum SplitArg {
@@ -90,11 +79,7 @@ fn main() -> Result<()> {
         SplitArg::Valid => SplitName::Valid,
         SplitArg::Test => SplitName::Test,
     };
-    let engine = match args.engine {
-        EngineArg::Auto => Engine::Auto,
-        EngineArg::Burn => Engine::Burn,
-        EngineArg::Fused => Engine::Fused,
-    };
+    let engine = Engine::from(args.engine);
     let opts = RolloutOptions {
         run: &args.run,
         split,

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::Parser;
 
-use mrflow_app::device::DeviceArg;
+use mrflow_app::device::{DeviceArg, EngineArg};
 use mrflow_app::learned::TrainProgress;
 use mrflow_learn::{RunConfig, RunDir, TrainOptions, train_gns};
 
@@ -35,6 +35,11 @@ struct Args {
     /// Stop after this many steps (resumable with --resume).
     #[arg(long)]
     max_steps: Option<u64>,
+    /// How the network is differentiated: `fused` (the flex device only) runs the encoder
+    /// and processor's forward and backward on the host, `burn` with Burn's autodiff,
+    /// `auto` picks `fused` on flex. Both give the same gradients to float rounding.
+    #[arg(long, value_enum, default_value = "auto")]
+    engine: EngineArg,
     /// Override a key of the run configuration, e.g. --set optimizer.lr=1e-4 --set
     /// schedule.steps=200 (not with --resume: a run keeps the configuration it started
     /// with).
@@ -70,6 +75,7 @@ fn main() -> Result<()> {
             device: &device,
             interrupt,
             max_steps: args.max_steps,
+            engine: args.engine.into(),
         },
         &mut TrainProgress::new(!args.quiet),
     )?;
