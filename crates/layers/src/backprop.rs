@@ -30,6 +30,7 @@ use rayon::prelude::*;
 
 use crate::gns::Gns;
 use crate::mlp::{LAYER_NORM_EPSILON, Mlp};
+use crate::simd::{Simd, lane_sum, simd_dispatch};
 
 /// Rows per parallel task of the element-wise loops.
 const ROWS: usize = 256;
@@ -47,6 +48,22 @@ fn mm(
     k: usize,
     n: usize,
     acc: bool,
+) {
+    let threads = gemm::Parallelism::Rayon(rayon::current_num_threads());
+    mm_with(dst, a, at, b, bt, [m, k, n], acc, threads);
+}
+
+/// [`mm`] with the given parallelism.
+#[allow(clippy::too_many_arguments)]
+fn mm_with(
+    dst: &mut [f32],
+    a: &[f32],
+    at: bool,
+    b: &[f32],
+    bt: bool,
+    [m, k, n]: [usize; 3],
+    acc: bool,
+    parallelism: gemm::Parallelism,
 ) {
     assert!(
         dst.len() >= m * n && a.len() >= m * k && b.len() >= k * n,
@@ -90,8 +107,65 @@ fn mm(
             false,
             false,
             false,
-            gemm::Parallelism::Rayon(rayon::current_num_threads()),
+            parallelism,
         );
+    }
+}
+
+/// [`mm`] on the calling thread (inside a parallel block).
+#[allow(clippy::too_many_arguments)]
+fn mm_local(
+    dst: &mut [f32],
+    a: &[f32],
+    at: bool,
+    b: &[f32],
+    bt: bool,
+    m: usize,
+    k: usize,
+    n: usize,
+    acc: bool,
+) {
+    mm_with(dst, a, at, b, bt, [m, k, n], acc, gemm::Parallelism::None);
+}
+
+/// `sum of f(a_k, b_k)` in 16 interleaved partial sums (see [`lane_sum`]).
+#[inline(always)]
+fn lane_sum_pairs(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(&x, &y)| f(x, y))
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for ((s, &x), &y) in acc.iter_mut().zip(x).zip(y) {
+            *s += f(x, y);
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// `sum of a_k b_k c_k` in 16 interleaved partial sums.
+#[inline(always)]
+fn lane_sum_triples(a: &[f32], b: &[f32], c: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let n = a.len() / 16 * 16;
+    for k in (0..n).step_by(16) {
+        for j in 0..16 {
+            acc[j] += a[k + j] * b[k + j] * c[k + j];
+        }
+    }
+    let tail: f32 = (n..a.len()).map(|k| a[k] * b[k] * c[k]).sum();
+    acc.iter().sum::<f32>() + tail
+}
+
+/// `a += b`.
+#[inline(always)]
+fn add(a: &mut [f32], b: &[f32]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
     }
 }
 
@@ -154,15 +228,20 @@ impl Lin {
 struct Ln {
     g: Vec<f32>,
     b: Option<Vec<f32>>,
+    /// `b`, or zeros without one.
+    beta: Vec<f32>,
     g_id: ParamId,
     b_id: Option<ParamId>,
 }
 
 impl Ln {
     fn new(n: &LayerNorm) -> Self {
+        let g = values(&n.gamma);
+        let b = n.beta.as_ref().map(values);
         Self {
-            g: values(&n.gamma),
-            b: n.beta.as_ref().map(values),
+            beta: b.clone().unwrap_or_else(|| vec![0.0; g.len()]),
+            g,
+            b,
             g_id: n.gamma.id,
             b_id: n.beta.as_ref().map(|b| b.id),
         }
@@ -201,16 +280,24 @@ struct HostMlp {
     input: Vec<Lin>,
     hidden: Vec<Lin>,
     norm: Option<Ln>,
+    /// Vector extension of the element-wise loops.
+    simd: Simd,
 }
 
-/// What an MLP's backward pass needs: the ReLU outputs and the normalised output.
-struct MlpTape {
-    rows: usize,
+/// What an MLP's backward pass needs of one block of [`ROWS`] rows: the ReLU outputs and
+/// the normalised output.
+struct BlockTape {
     /// `relu(z_i)` of every layer but the last, `[rows, width]` each.
     relu: Vec<Vec<f32>>,
     /// `(z_L - mean) inv` and `inv` per row, with a LayerNorm.
     xhat: Vec<f32>,
     inv: Vec<f32>,
+}
+
+/// The tape of an MLP: its rows and one [`BlockTape`] per block.
+struct MlpTape {
+    rows: usize,
+    blocks: Vec<BlockTape>,
 }
 
 /// Gradients of an MLP.
@@ -226,6 +313,7 @@ impl HostMlp {
             input: (0..m.num_blocks()).map(|i| Lin::new(m.block(i))).collect(),
             hidden: m.hidden().iter().map(Lin::new).collect(),
             norm: m.norm().map(Ln::new),
+            simd: Simd::detect(),
         }
     }
 
@@ -255,103 +343,165 @@ impl HostMlp {
         }
     }
 
-    /// The rest of the MLP after the first layer's pre-activation `pre`: the output and
-    /// the tape.
-    fn finish(&self, pre: Vec<f32>, rows: usize) -> (Vec<f32>, MlpTape) {
-        let mut x = pre;
-        let mut relu = Vec::with_capacity(self.hidden.len());
-        for l in &self.hidden {
-            x.par_iter_mut().for_each(|v| *v = v.max(0.0));
-            let mut z = match &l.b {
-                Some(b) => b.iter().copied().cycle().take(rows * l.d_out).collect(),
-                None => vec![0.0; rows * l.d_out],
-            };
-            mm(&mut z, &x, false, &l.w, false, rows, l.d_in, l.d_out, true);
-            relu.push(std::mem::replace(&mut x, z));
-        }
-        let (mut xhat, mut inv) = (Vec::new(), Vec::new());
-        if let Some(n) = &self.norm {
-            let d = n.g.len();
-            let eps = LAYER_NORM_EPSILON as f32;
-            inv = vec![0.0; rows];
-            xhat = vec![0.0; rows * d];
-            x.par_chunks_mut(d)
-                .zip(xhat.par_chunks_mut(d))
-                .zip(inv.par_iter_mut())
-                .for_each(|((row, xh), iv)| {
-                    let mean = row.iter().sum::<f32>() / d as f32;
-                    let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
-                    *iv = 1.0 / (var + eps).sqrt();
-                    for (k, (v, h)) in row.iter_mut().zip(xh.iter_mut()).enumerate() {
-                        *h = (*v - mean) * *iv;
-                        *v = *h * n.g[k] + n.b.as_ref().map_or(0.0, |b| b[k]);
-                    }
-                });
-        }
-        (
-            x,
-            MlpTape {
-                rows,
-                relu,
-                xhat,
-                inv,
-            },
-        )
+    fn d_out(&self) -> usize {
+        self.hidden.last().map_or(self.width(), |l| l.d_out)
     }
 
-    /// Backward through [`HostMlp::finish`]: accumulates the hidden layers' and the norm's
-    /// gradients into `g` and returns the gradient of the first layer's pre-activation
-    /// (the caller owns the first layer's inputs).
+    /// The rest of the MLP after the first layer's pre-activation `pre` (`[rows, width]`):
+    /// the output and the tape. Blocks of [`ROWS`] rows run on the threads, each through
+    /// every layer while it is in cache.
+    fn finish(&self, mut pre: Vec<f32>, rows: usize) -> (Vec<f32>, MlpTape) {
+        let (w, d_out) = (self.width(), self.d_out());
+        let mut out = vec![0.0f32; rows * d_out];
+        let blocks = pre
+            .par_chunks_mut(ROWS * w)
+            .zip(out.par_chunks_mut(ROWS * d_out))
+            .map(|(pre, out)| {
+                let mut tape = BlockTape {
+                    relu: Vec::new(),
+                    xhat: Vec::new(),
+                    inv: Vec::new(),
+                };
+                finish_block(self.simd, self, pre, out, &mut tape);
+                tape
+            })
+            .collect();
+        (out, MlpTape { rows, blocks })
+    }
+
+    /// [`HostMlp::finish`] on one block of rows (`pre` is scratch afterwards).
+    #[inline(always)]
+    fn finish_block(&self, pre: &mut [f32], out: &mut [f32], tape: &mut BlockTape) {
+        let n = pre.len() / self.width();
+        let mut x = pre.to_vec();
+        let mut relu = Vec::with_capacity(self.hidden.len());
+        for l in &self.hidden {
+            let r: Vec<f32> = x.iter().map(|v| v.max(0.0)).collect();
+            let mut z = vec![0.0f32; n * l.d_out];
+            if let Some(b) = &l.b {
+                for row in z.chunks_exact_mut(l.d_out) {
+                    row.copy_from_slice(b);
+                }
+            }
+            mm_local(&mut z, &r, false, &l.w, false, n, l.d_in, l.d_out, true);
+            relu.push(r);
+            x = z;
+        }
+        let (mut xhat, mut inv) = (Vec::new(), Vec::new());
+        if let Some(nm) = &self.norm {
+            let d = nm.g.len();
+            let eps = LAYER_NORM_EPSILON as f32;
+            inv = vec![0.0; n];
+            xhat = vec![0.0; n * d];
+            for ((row, xh), iv) in x
+                .chunks_exact_mut(d)
+                .zip(xhat.chunks_exact_mut(d))
+                .zip(&mut inv)
+            {
+                let mean = lane_sum(row, |v| v) / d as f32;
+                let var = lane_sum(row, |v| (v - mean) * (v - mean)) / d as f32;
+                *iv = 1.0 / (var + eps).sqrt();
+                let s = *iv;
+                for ((v, h), (g, b)) in row
+                    .iter_mut()
+                    .zip(xh.iter_mut())
+                    .zip(nm.g.iter().zip(&nm.beta))
+                {
+                    *h = (*v - mean) * s;
+                    *v = *h * g + b;
+                }
+            }
+        }
+        out.copy_from_slice(&x[..out.len()]);
+        *tape = BlockTape { relu, xhat, inv };
+    }
+
+    /// Backward through [`HostMlp::finish`]: adds the hidden layers' and the norm's
+    /// gradients to `g` and returns the gradient of the first layer's pre-activation
+    /// (the caller owns the first layer's inputs). Each block's partial gradients are
+    /// summed in block order, so the result does not depend on the threads.
     fn backward(&self, tape: &MlpTape, dy: Vec<f32>, g: &mut MlpGrad) -> Vec<f32> {
-        let rows = tape.rows;
-        let mut dz = dy;
-        if let (Some(n), Some((dg, db))) = (&self.norm, g.norm.as_mut()) {
-            let d = n.g.len();
-            // parameter gradients first: they need dy
-            let mut sum_g = vec![0.0f32; d];
-            let prod: Vec<f32> = dz.par_iter().zip(&tape.xhat).map(|(a, b)| a * b).collect();
-            add_column_sums(&mut sum_g, &prod);
-            for (a, v) in dg.iter_mut().zip(&sum_g) {
-                *a += v;
+        let (w, d_out) = (self.width(), self.d_out());
+        let mut dpre = vec![0.0f32; tape.rows * w];
+        let partial: Vec<MlpGrad> = dy
+            .par_chunks(ROWS * d_out)
+            .zip(dpre.par_chunks_mut(ROWS * w))
+            .zip(&tape.blocks)
+            .map(|((dy, dpre), t)| {
+                let mut pg = self.zeros_hidden();
+                let mut dz = dy.to_vec();
+                backward_block(self.simd, self, t, &mut dz, &mut pg);
+                dpre.copy_from_slice(&dz);
+                pg
+            })
+            .collect();
+        for pg in partial {
+            for (acc, p) in g.hidden.iter_mut().zip(pg.hidden) {
+                add(&mut acc.w, &p.w);
+                if let (Some(a), Some(b)) = (acc.b.as_mut(), p.b) {
+                    add(a, &b);
+                }
             }
-            if let Some(db) = db {
-                add_column_sums(db, &dz);
+            if let (Some((dg, db)), Some((pdg, pdb))) = (g.norm.as_mut(), pg.norm) {
+                add(dg, &pdg);
+                if let (Some(a), Some(b)) = (db.as_mut(), pdb) {
+                    add(a, &b);
+                }
             }
-            dz.par_chunks_mut(d)
-                .zip(tape.xhat.par_chunks(d))
-                .zip(tape.inv.par_iter())
-                .for_each(|((row, xh), &iv)| {
-                    let (mut m1, mut m2) = (0.0f32, 0.0f32);
-                    for k in 0..d {
-                        let gd = row[k] * n.g[k];
-                        m1 += gd;
-                        m2 += gd * xh[k];
-                    }
-                    let (m1, m2) = (m1 / d as f32, m2 / d as f32);
-                    for k in 0..d {
-                        row[k] = iv * (row[k] * n.g[k] - m1 - xh[k] * m2);
-                    }
-                });
+        }
+        dpre
+    }
+
+    /// Zero gradients of the hidden layers and the norm (the first layer's stay empty).
+    fn zeros_hidden(&self) -> MlpGrad {
+        let mut g = self.zeros();
+        g.input.clear();
+        g
+    }
+
+    /// [`HostMlp::backward`] on one block of rows: `dz` holds the output's gradient and
+    /// ends as the first layer's pre-activation's.
+    #[inline(always)]
+    fn backward_block(&self, t: &BlockTape, dz: &mut Vec<f32>, g: &mut MlpGrad) {
+        let n = dz.len() / self.d_out();
+        if let (Some(nm), Some((dg, db))) = (&self.norm, g.norm.as_mut()) {
+            let d = nm.g.len();
+            for ((row, xh), &iv) in dz
+                .chunks_exact_mut(d)
+                .zip(t.xhat.chunks_exact(d))
+                .zip(&t.inv)
+            {
+                for ((a, r), x) in dg.iter_mut().zip(row.iter()).zip(xh) {
+                    *a += r * x;
+                }
+                if let Some(db) = db.as_mut() {
+                    add(db, row);
+                }
+                let m1 = lane_sum_pairs(row, &nm.g, |r, g| r * g) / d as f32;
+                let m2 = lane_sum_triples(row, &nm.g, xh) / d as f32;
+                for ((r, g), x) in row.iter_mut().zip(&nm.g).zip(xh) {
+                    *r = iv * (*r * g - m1 - x * m2);
+                }
+            }
         }
         for (i, l) in self.hidden.iter().enumerate().rev() {
-            let a = &tape.relu[i];
+            let a = &t.relu[i];
             let lg = &mut g.hidden[i];
-            mm(&mut lg.w, a, true, &dz, false, l.d_in, rows, l.d_out, true);
+            mm_local(&mut lg.w, a, true, dz, false, l.d_in, n, l.d_out, true);
             if let Some(db) = lg.b.as_mut() {
-                add_column_sums(db, &dz);
+                for row in dz.chunks_exact(l.d_out) {
+                    add(db, row);
+                }
             }
-            let mut da = vec![0.0f32; rows * l.d_in];
-            mm(
-                &mut da, &dz, false, &l.w, true, rows, l.d_out, l.d_in, false,
-            );
-            da.par_iter_mut().zip(a).for_each(|(d, &a)| {
+            let mut da = vec![0.0f32; n * l.d_in];
+            mm_local(&mut da, dz, false, &l.w, true, n, l.d_out, l.d_in, false);
+            for (d, &a) in da.iter_mut().zip(a) {
                 if a <= 0.0 {
                     *d = 0.0;
                 }
-            });
-            dz = da;
+            }
+            *dz = da;
         }
-        dz
     }
 
     /// Gradients of the first layer's block `k` from its input `x` and `dpre`.
@@ -400,6 +550,16 @@ impl HostMlp {
         }
     }
 }
+
+simd_dispatch!(
+    /// [`HostMlp::finish_block`] with the widest vectors the CPU has.
+    finish_block => HostMlp, finish_block(pre: &mut [f32], out: &mut [f32], tape: &mut BlockTape)
+);
+
+simd_dispatch!(
+    /// [`HostMlp::backward_block`] with the widest vectors the CPU has.
+    backward_block => HostMlp, backward_block(t: &BlockTape, dz: &mut Vec<f32>, g: &mut MlpGrad)
+);
 
 /// Edges grouped by an endpoint: `order[offsets[i]..offsets[i + 1]]` are node `i`'s.
 struct Groups {
@@ -462,6 +622,116 @@ impl HostLayer {
             sr,
         }
     }
+}
+
+impl HostLayer {
+    /// One message-passing step on `h` and `e` (updated in place; `e` is left empty after
+    /// the `last` step, whose edges nobody reads), returning its tape. `graph` holds the
+    /// senders, the receivers and the edges grouped by receiver.
+    fn forward(
+        &self,
+        h: &mut Vec<f32>,
+        e: &mut Vec<f32>,
+        (senders, receivers, by_receiver): (&[usize], &[usize], &Groups),
+        lat: usize,
+        last: bool,
+    ) -> StepTape {
+        let (n_node, n_edge) = (h.len() / lat, senders.len());
+        let w = self.edge.width();
+        let mut p = vec![0.0f32; n_node * 2 * w];
+        mm(&mut p, h, false, &self.sr, false, n_node, lat, 2 * w, false);
+        let mut pre = self.edge.start(n_edge);
+        pre.par_chunks_mut(w).enumerate().for_each(|(t, row)| {
+            let (ps, pr) = (senders[t] * 2 * w, receivers[t] * 2 * w + w);
+            for (k, o) in row.iter_mut().enumerate() {
+                *o += p[ps + k] + p[pr + k];
+            }
+        });
+        let we = &self.edge.input[0];
+        mm(&mut pre, e, false, &we.w, false, n_edge, lat, w, true);
+        let (m, edge_tape) = self.edge.finish(pre, n_edge);
+        let mut agg = vec![0.0f32; n_node * lat];
+        by_receiver.sum_into(&mut agg, lat, 0, &m, lat);
+        let mut npre = self.node.start(n_node);
+        let (uh, ua) = (&self.node.input[0], &self.node.input[1]);
+        mm(
+            &mut npre, h, false, &uh.w, false, n_node, lat, uh.d_out, true,
+        );
+        mm(
+            &mut npre, &agg, false, &ua.w, false, n_node, lat, ua.d_out, true,
+        );
+        let (u, node_tape) = self.node.finish(npre, n_node);
+        let h_in = h.clone();
+        h.par_iter_mut().zip(&u).for_each(|(x, d)| *x += d);
+        let e_in = if !last {
+            let e_in = e.clone();
+            e.par_iter_mut().zip(&m).for_each(|(x, d)| *x += d);
+            e_in
+        } else {
+            std::mem::take(e)
+        };
+        StepTape {
+            h: h_in,
+            e: e_in,
+            agg,
+            edge: edge_tape,
+            node: node_tape,
+        }
+    }
+}
+
+impl HostLayer {
+    /// Backward through [`HostLayer::forward`]: `dh` and `de` hold the gradients of the
+    /// step's outputs and end as those of its inputs; the parameter gradients are added to
+    /// `g`.
+    fn backward(
+        &self,
+        st: &StepTape,
+        tape: &Tape,
+        (dh, de): (&mut Vec<f32>, &mut Vec<f32>),
+        g: LayerGrads<'_>,
+        lat: usize,
+    ) {
+        let (n_node, n_edge) = (dh.len() / lat, tape.senders.len());
+        // node update h' = h + node_mlp([h, agg])
+        let dnpre = self.node.backward(&st.node, dh.clone(), g.node);
+        self.node
+            .first_layer_grads(0, &st.h, &dnpre, n_node, g.node);
+        self.node
+            .first_layer_grads(1, &st.agg, &dnpre, n_node, g.node);
+        let (uh, ua) = (&self.node.input[0], &self.node.input[1]);
+        mm(dh, &dnpre, false, &uh.w, true, n_node, uh.d_out, lat, true);
+        let mut dagg = vec![0.0f32; n_node * lat];
+        mm(
+            &mut dagg, &dnpre, false, &ua.w, true, n_node, ua.d_out, lat, false,
+        );
+        // messages: the aggregation and the edge residual e' = e + m
+        let mut dm = de.clone();
+        dm.par_chunks_mut(lat).enumerate().for_each(|(t, row)| {
+            let r = tape.receivers[t] * lat;
+            for (d, v) in row.iter_mut().zip(&dagg[r..r + lat]) {
+                *d += v;
+            }
+        });
+        let dpre = self.edge.backward(&st.edge, dm, g.edge);
+        let w = self.edge.width();
+        self.edge.first_layer_grads(0, &st.e, &dpre, n_edge, g.edge);
+        let we = &self.edge.input[0];
+        mm(de, &dpre, false, &we.w, true, n_edge, w, lat, true);
+        // the projections P = h [W_s | W_r], gathered by sender and receiver
+        let mut dp = vec![0.0f32; n_node * 2 * w];
+        tape.by_sender.sum_into(&mut dp, 2 * w, 0, &dpre, w);
+        tape.by_receiver.sum_into(&mut dp, 2 * w, w, &dpre, w);
+        mm(g.sr, &st.h, true, &dp, false, lat, n_node, 2 * w, true);
+        mm(dh, &dp, false, &self.sr, true, n_node, 2 * w, lat, true);
+    }
+}
+
+/// Where one layer's gradients accumulate: its edge and node MLPs and `d[W_s | W_r]`.
+struct LayerGrads<'a> {
+    edge: &'a mut MlpGrad,
+    node: &'a mut MlpGrad,
+    sr: &'a mut Vec<f32>,
 }
 
 /// The tape of one message-passing step.
@@ -567,58 +837,10 @@ impl HostGns {
         let by_sender = Groups::by(&senders, n_node);
         let total = self.layers.len() * self.repeat;
         let mut steps = Vec::with_capacity(total);
+        let graph = (&senders[..], &receivers[..], &by_receiver);
         for (i, l) in self.schedule().enumerate() {
-            let layer = &self.layers[l];
-            let w = layer.edge.width();
-            let mut p = vec![0.0f32; n_node * 2 * w];
-            mm(
-                &mut p,
-                &h,
-                false,
-                &layer.sr,
-                false,
-                n_node,
-                lat,
-                2 * w,
-                false,
-            );
-            let mut pre = layer.edge.start(n_edge);
-            pre.par_chunks_mut(w).enumerate().for_each(|(t, row)| {
-                let (ps, pr) = (senders[t] * 2 * w, receivers[t] * 2 * w + w);
-                for (k, o) in row.iter_mut().enumerate() {
-                    *o += p[ps + k] + p[pr + k];
-                }
-            });
-            let we = &layer.edge.input[0];
-            mm(&mut pre, &e, false, &we.w, false, n_edge, lat, w, true);
-            let (m, edge_tape) = layer.edge.finish(pre, n_edge);
-            let mut agg = vec![0.0f32; n_node * lat];
-            by_receiver.sum_into(&mut agg, lat, 0, &m, lat);
-            let mut npre = layer.node.start(n_node);
-            let (uh, ua) = (&layer.node.input[0], &layer.node.input[1]);
-            mm(
-                &mut npre, &h, false, &uh.w, false, n_node, lat, uh.d_out, true,
-            );
-            mm(
-                &mut npre, &agg, false, &ua.w, false, n_node, lat, ua.d_out, true,
-            );
-            let (u, node_tape) = layer.node.finish(npre, n_node);
-            let h_in = h.clone();
-            h.par_iter_mut().zip(&u).for_each(|(x, d)| *x += d);
-            let e_in = if i + 1 < total {
-                let e_in = e.clone();
-                e.par_iter_mut().zip(&m).for_each(|(x, d)| *x += d);
-                e_in
-            } else {
-                std::mem::take(&mut e)
-            };
-            steps.push(StepTape {
-                h: h_in,
-                e: e_in,
-                agg,
-                edge: edge_tape,
-                node: node_tape,
-            });
+            let last = i + 1 == total;
+            steps.push(self.layers[l].forward(&mut h, &mut e, graph, lat, last));
         }
         let tape = Tape {
             nodes: nodes.to_vec(),
@@ -650,49 +872,13 @@ impl HostGns {
         let mut de = vec![0.0f32; n_edge * lat];
         let schedule: Vec<usize> = self.schedule().collect();
         for (i, &l) in schedule.iter().enumerate().rev() {
-            let (layer, st) = (&self.layers[l], &tape.steps[i]);
             let (eg, ng, dsr) = &mut grads[l];
-            // node update h' = h + node_mlp([h, agg])
-            let dnpre = layer.node.backward(&st.node, dh.clone(), ng);
-            layer.node.first_layer_grads(0, &st.h, &dnpre, n_node, ng);
-            layer.node.first_layer_grads(1, &st.agg, &dnpre, n_node, ng);
-            let (uh, ua) = (&layer.node.input[0], &layer.node.input[1]);
-            mm(
-                &mut dh, &dnpre, false, &uh.w, true, n_node, uh.d_out, lat, true,
-            );
-            let mut dagg = vec![0.0f32; n_node * lat];
-            mm(
-                &mut dagg, &dnpre, false, &ua.w, true, n_node, ua.d_out, lat, false,
-            );
-            // messages: the aggregation and the edge residual e' = e + m
-            let mut dm = de.clone();
-            dm.par_chunks_mut(lat).enumerate().for_each(|(t, row)| {
-                let r = tape.receivers[t] * lat;
-                for (d, v) in row.iter_mut().zip(&dagg[r..r + lat]) {
-                    *d += v;
-                }
-            });
-            let dpre = layer.edge.backward(&st.edge, dm, eg);
-            let w = layer.edge.width();
-            layer.edge.first_layer_grads(0, &st.e, &dpre, n_edge, eg);
-            let we = &layer.edge.input[0];
-            mm(&mut de, &dpre, false, &we.w, true, n_edge, w, lat, true);
-            // the projections P = h [W_s | W_r], gathered by sender and receiver
-            let mut dp = vec![0.0f32; n_node * 2 * w];
-            tape.by_sender.sum_into(&mut dp, 2 * w, 0, &dpre, w);
-            tape.by_receiver.sum_into(&mut dp, 2 * w, w, &dpre, w);
-            mm(dsr, &st.h, true, &dp, false, lat, n_node, 2 * w, true);
-            mm(
-                &mut dh,
-                &dp,
-                false,
-                &layer.sr,
-                true,
-                n_node,
-                2 * w,
-                lat,
-                true,
-            );
+            let g = LayerGrads {
+                edge: eg,
+                node: ng,
+                sr: dsr,
+            };
+            self.layers[l].backward(&tape.steps[i], tape, (&mut dh, &mut de), g, lat);
         }
         let mut out = Vec::new();
         // the encoders: only their parameters' gradients are needed

@@ -68,6 +68,8 @@ pub mod loss;
 pub mod mlp;
 /// Message passing with residuals, in three weight-sharing modes.
 pub mod processor;
+/// The vector extension of the host paths' element-wise loops.
+mod simd;
 
 #[cfg(test)]
 mod testing;

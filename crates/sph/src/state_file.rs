@@ -194,7 +194,7 @@ mod tests {
     use ndarray_npy::NpzWriter;
 
     fn scene() -> Scene {
-        let text = "name: s\nbox: [1.0, 1.0]\nperiodic: [true, true]\ndx: 0.25\n\
+        let text = "name: s\nbox: [1.0, 1.0]\nperiodic: [true, true]\ndx: 0.1\n\
                     fluid: { density: 1.0, viscosity: 0.1, sound_speed: 10.0 }\n\
                     t_end: 1.0\noutput: { every: 1 }\n";
         Scene::from_yaml(text, Path::new("s.yaml"), &[]).unwrap()
@@ -214,12 +214,12 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("mrflow-state-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let s = scene();
-        // 2 frames of the 16 lattice sites; frame 1 shifted by +1 (a whole period) in x
+        // 2 frames of the 100 lattice sites; frame 1 shifted by +1 (a whole period) in x
         let sites = Particles::sites(&s).positions;
-        let pos = Array3::from_shape_fn((2, 16, 2), |(t, i, k)| {
+        let pos = Array3::from_shape_fn((2, 100, 2), |(t, i, k)| {
             (sites[2 * i + k] + if t == 1 && k == 0 { 1.0 } else { 0.0 }) as f32
         });
-        let vel = Array3::from_shape_fn((2, 16, 2), |(t, i, _)| (t * 100 + i) as f32);
+        let vel = Array3::from_shape_fn((2, 100, 2), |(t, i, _)| (t * 100 + i) as f32);
         let path = dir.join("state.npz");
         write_npz(&path, &pos, Some(&vel));
         let p = read(&s, &path, None).unwrap();
@@ -235,14 +235,14 @@ mod tests {
         let e = read(&s, &path, Some(2)).unwrap_err().to_string();
         assert!(e.contains("state.npz") && e.contains("frame 2"), "{e}");
         // another particle count
-        let few = Array3::<f32>::zeros((1, 15, 2));
+        let few = Array3::<f32>::zeros((1, 99, 2));
         write_npz(&path, &few, None);
         let e = read(&s, &path, None).unwrap_err().to_string();
-        assert!(e.contains("15 particles") && e.contains("16"), "{e}");
+        assert!(e.contains("99 particles") && e.contains("100"), "{e}");
         // a 3D array for a 2D scene
-        write_npz(&path, &Array3::<f32>::zeros((1, 16, 3)), None);
+        write_npz(&path, &Array3::<f32>::zeros((1, 100, 3)), None);
         let e = read(&s, &path, None).unwrap_err().to_string();
-        assert!(e.contains("[1, 16, 3]"), "{e}");
+        assert!(e.contains("[1, 100, 3]"), "{e}");
         let e = read(&s, &dir.join("missing.npz"), None)
             .unwrap_err()
             .to_string();
@@ -261,8 +261,8 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let s = scene();
         let sites = Particles::sites(&s).positions;
-        let r = ndarray::Array2::from_shape_vec((16, 2), sites.clone()).unwrap();
-        let u = ndarray::Array2::from_shape_fn((16, 2), |(i, k)| (2 * i + k) as f64);
+        let r = ndarray::Array2::from_shape_vec((100, 2), sites.clone()).unwrap();
+        let u = ndarray::Array2::from_shape_fn((100, 2), |(i, k)| (2 * i + k) as f64);
         let jax = dir.join("jax.h5");
         {
             let f = hdf5_metno::File::create(&jax).unwrap();
@@ -276,7 +276,7 @@ mod tests {
         {
             let f = hdf5_metno::File::create(&lb).unwrap();
             let g = f.create_group("00000").unwrap();
-            let pos = Array3::from_shape_fn((3, 16, 2), |(t, i, k)| {
+            let pos = Array3::from_shape_fn((3, 100, 2), |(t, i, k)| {
                 sites[2 * i + k] as f32 + 0.001 * t as f32
             });
             g.new_dataset_builder()
