@@ -61,9 +61,14 @@ pub struct DataConfig {
     #[serde(default = "default_batch")]
     pub batch_size: usize,
     /// Random-walk noise on the input velocities, frame units (default: `3e-4`,
-    /// LagrangeBench RPF-2D).
-    #[serde(default = "default_noise")]
-    pub noise_std: f64,
+    /// LagrangeBench RPF-2D, unless `noise_relative` is given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_std: Option<f64>,
+    /// The same noise relative to the training data's velocities: `noise_relative` times
+    /// their root-mean-square standard deviation over the axes (frame units), so one value
+    /// carries over between datasets of different speeds. Not with `noise_std`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_relative: Option<f64>,
     /// Edge capacity over the most edges seen in the training frames (default: `1.2`).
     #[serde(default = "default_headroom")]
     pub edge_headroom: f64,
@@ -78,8 +83,22 @@ fn default_input_frames() -> usize {
 fn default_batch() -> usize {
     1
 }
-fn default_noise() -> f64 {
-    3e-4
+/// The input noise when neither `noise_std` nor `noise_relative` is given (frame units).
+pub const DEFAULT_NOISE_STD: f64 = 3e-4;
+
+impl DataConfig {
+    /// The standard deviation of the input noise in frame units, for training data with
+    /// the statistics `stats`.
+    pub fn noise_std(&self, stats: &mrflow_data::Normalisation) -> f64 {
+        match (self.noise_std, self.noise_relative) {
+            (Some(abs), _) => abs,
+            (None, Some(rel)) => {
+                let s = &stats.velocity.std;
+                rel * (s.iter().map(|v| v * v).sum::<f64>() / s.len().max(1) as f64).sqrt()
+            }
+            (None, None) => DEFAULT_NOISE_STD,
+        }
+    }
 }
 fn default_headroom() -> f64 {
     1.2
@@ -106,6 +125,11 @@ pub struct OptimizerConfig {
     /// Clip the gradient norm to this value (default: none).
     #[serde(default)]
     pub grad_clip_norm: Option<f64>,
+    /// Ramp the learning rate up linearly over this many first steps (default `0`: none):
+    /// Adam's first updates, with its second-moment estimate from a handful of batches,
+    /// are the largest of a run.
+    #[serde(default)]
+    pub warmup_steps: u64,
 }
 
 impl Default for OptimizerConfig {
@@ -116,13 +140,25 @@ impl Default for OptimizerConfig {
             decay_rate: 0.1,
             decay_steps: 100_000,
             grad_clip_norm: None,
+            warmup_steps: 0,
         }
     }
 }
 
 impl OptimizerConfig {
-    /// The learning rate at step `s`.
+    /// The learning rate at step `s`: the decay, times `(s + 1) / warmup_steps` during the
+    /// warm-up.
     pub fn lr_at(&self, s: u64) -> f64 {
+        let warm = if s < self.warmup_steps {
+            (s + 1) as f64 / self.warmup_steps as f64
+        } else {
+            1.0
+        };
+        warm * self.decayed_lr(s)
+    }
+
+    /// The exponential decay alone.
+    fn decayed_lr(&self, s: u64) -> f64 {
         self.lr_final
             + (self.lr - self.lr_final)
                 * self
@@ -220,7 +256,19 @@ impl Validate for RunConfig {
             d.batch_size,
             "must be at least 1",
         )?;
-        Invalid::non_negative("data.noise_std", d.noise_std)?;
+        if let Some(n) = d.noise_std {
+            Invalid::non_negative("data.noise_std", n)?;
+        }
+        if let Some(n) = d.noise_relative {
+            Invalid::non_negative("data.noise_relative", n)?;
+            Invalid::check(
+                d.noise_std.is_none(),
+                "data.noise_relative",
+                n,
+                "give either data.noise_std or data.noise_relative, not both",
+            )?;
+        }
+
         Invalid::check(
             d.edge_headroom.is_finite() && d.edge_headroom >= 1.0,
             "data.edge_headroom",
@@ -299,4 +347,68 @@ fn read_lagrangebench(path: &Path) -> Result<LearnDataset, LearnError> {
          (apt-get install libhdf5-dev, then build with --features hdf5)",
         path.display()
     )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrflow_data::{AxisStats, Normalisation};
+
+    fn config(extra: &str) -> Result<RunConfig, LearnError> {
+        let yaml = format!(
+            "data:\n  source: {{format: mrflow, path: d}}\n{extra}\nmodel: {{}}\n\
+             schedule: {{steps: 100}}\n"
+        );
+        RunConfig::from_yaml(&yaml, Path::new("c.yaml"), &[])
+    }
+
+    #[test]
+    fn warm_up_ramps_the_decayed_rate_linearly() {
+        let o = OptimizerConfig {
+            lr: 1e-3,
+            lr_final: 0.0,
+            decay_rate: 0.5,
+            decay_steps: 100,
+            grad_clip_norm: None,
+            warmup_steps: 10,
+        };
+        assert!((o.lr_at(0) - 1e-4).abs() < 1e-15);
+        assert!((o.lr_at(4) - 0.5 * 1e-3 * 0.5f64.powf(0.04)).abs() < 1e-15);
+        assert!((o.lr_at(10) - 1e-3 * 0.5f64.powf(0.1)).abs() < 1e-15);
+        assert!((o.lr_at(200) - 0.25e-3).abs() < 1e-15);
+        let none = OptimizerConfig {
+            warmup_steps: 0,
+            ..o
+        };
+        assert_eq!(none.lr_at(0), 1e-3);
+    }
+
+    #[test]
+    fn relative_noise_scales_with_the_velocities_and_excludes_absolute_noise() {
+        let stats = Normalisation {
+            velocity: AxisStats {
+                mean: vec![0.0, 0.0],
+                std: vec![3.0, 4.0],
+            },
+            acceleration: AxisStats {
+                mean: vec![0.0, 0.0],
+                std: vec![1.0, 1.0],
+            },
+        };
+        let c = config("  noise_relative: 0.1").unwrap();
+        assert!((c.data.noise_std(&stats) - 0.1 * 12.5f64.sqrt()).abs() < 1e-12);
+        let c = config("  noise_std: 2.0e-4").unwrap();
+        assert_eq!(c.data.noise_std(&stats), 2e-4);
+        let c = config("").unwrap();
+        assert_eq!(c.data.noise_std(&stats), DEFAULT_NOISE_STD);
+        let e = config("  noise_std: 2.0e-4\n  noise_relative: 0.1")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("data.noise_relative") && e.contains("not both"),
+            "{e}"
+        );
+        let e = config("  noise_relative: -1").unwrap_err().to_string();
+        assert!(e.contains("data.noise_relative"), "{e}");
+    }
 }

@@ -69,7 +69,7 @@ impl ModelSpec {
         let normaliser = Normaliser::new(
             (&stats.velocity.mean, &stats.velocity.std),
             (&stats.acceleration.mean, &stats.acceleration.std),
-            cfg.data.noise_std,
+            cfg.data.noise_std(&stats),
         );
         Ok(Self {
             format: MODEL_FORMAT.into(),

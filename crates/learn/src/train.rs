@@ -132,7 +132,7 @@ pub fn train_gns(
         ds.clone(),
         d.input_frames,
         d.batch_size,
-        d.noise_std,
+        d.noise_std(&spec.stats),
         cfg.seed,
         capacity,
     )?;
