@@ -107,6 +107,12 @@ fn a_family_is_split_by_trajectory_and_resumes_to_the_same_dataset() {
         }
     }
 
+    // the report reads what is there: every member complete, each timed
+    let r = mrflow_app::family::report(&path, &c, &out).unwrap();
+    assert_eq!((r.members, r.complete, r.timed), (4, [2, 1, 1], 4));
+    assert!(r.member_wall_s.unwrap().min > 0.0);
+    assert_eq!(r.kinetic_energy.unwrap().relative_error[0].spread, last.spread);
+
     // a rerun without --resume refuses; with it, nothing is left to do
     let e = format!(
         "{:#}",

@@ -342,6 +342,7 @@ fn open_index(out: &Path, resume: bool, index: &FamilyIndex) -> Result<()> {
 /// Runs one member into its directory: resumed when it has a flushed checkpoint, started
 /// afresh otherwise (a directory without metadata holds nothing of value).
 fn run_member(scene: &Scene, dir: &Path, opts: &FamilyOptions) -> Result<Outcome> {
+    let started = Instant::now();
     let resume = dir.join(mrflow_data::trajectory::METADATA).is_file()
         && dir.join(mrflow_data::trajectory::CHECKPOINT).is_file();
     if !resume && dir.exists() {
@@ -353,7 +354,85 @@ fn run_member(scene: &Scene, dir: &Path, opts: &FamilyOptions) -> Result<Outcome
         flush_interval: Duration::from_secs(120),
         ..RunOptions::new(dir, opts.device)
     };
-    Ok(run_scene(scene, &run)?.outcome)
+    let outcome = run_scene(scene, &run)?.outcome;
+    if outcome == Outcome::Complete {
+        let timing = MemberTiming {
+            wall_s: started.elapsed().as_secs_f64(),
+            resumed: resume,
+        };
+        mrflow_io::write_atomic_bytes(&dir.join(TIMING), &serde_json::to_vec(&timing)?)?;
+    }
+    Ok(outcome)
+}
+
+/// A member's `timing.json`: the wall time of the invocation that completed it
+/// (relaxation included; only the last part of a resumed member).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct MemberTiming {
+    /// Seconds.
+    pub wall_s: f64,
+    /// Whether that invocation resumed the member.
+    pub resumed: bool,
+}
+
+/// Name of a member's timing file.
+pub const TIMING: &str = "timing.json";
+
+/// What is in a family directory so far: complete members per split, the wall time of
+/// the members that ran in one piece, and (Taylor-Green) the kinetic-energy report.
+#[derive(Clone, Debug, Serialize)]
+pub struct FamilyReport {
+    /// Members in the family.
+    pub members: usize,
+    /// Complete members of train, valid and test.
+    pub complete: [usize; 3],
+    /// Wall seconds per member, over the complete members that ran in one invocation.
+    pub member_wall_s: Option<mrflow_learn::evaluate::Spread>,
+    /// Those members' count.
+    pub timed: usize,
+    /// See [`EnergyReport`].
+    pub kinetic_energy: Option<EnergyReport>,
+    /// The family directory.
+    pub dir: PathBuf,
+}
+
+/// [`FamilyReport`] of the family in `out` made by `config` (read only; nothing runs).
+///
+/// # Errors
+/// When `out` holds another family, a member's scene does not load or a trajectory
+/// cannot be read.
+pub fn report(config_path: &Path, config: &FamilyConfig, out: &Path) -> Result<FamilyReport> {
+    let members = config.members();
+    let scenes = scenes(config_path, config, &members)?;
+    let index = FamilyIndex {
+        format: FORMAT.into(),
+        config: serde_json::to_value(config)?,
+        members: members.clone(),
+    };
+    open_index(out, true, &index)?;
+    let mut complete = [0usize; 3];
+    let mut walls = Vec::new();
+    for m in &members {
+        let dir = m.dir(out);
+        if !is_complete(&dir) {
+            continue;
+        }
+        complete[m.split as usize] += 1;
+        if let Ok(bytes) = std::fs::read(dir.join(TIMING))
+            && let Ok(t) = serde_json::from_slice::<MemberTiming>(&bytes)
+            && !t.resumed
+        {
+            walls.push(t.wall_s);
+        }
+    }
+    Ok(FamilyReport {
+        members: members.len(),
+        complete,
+        timed: walls.len(),
+        member_wall_s: (!walls.is_empty()).then(|| mrflow_learn::evaluate::Spread::of(walls)),
+        kinetic_energy: energy_report(out, &members, &scenes[0])?,
+        dir: out.to_path_buf(),
+    })
 }
 
 /// Runs (or resumes) a family into `opts.out`, then writes its LagrangeBench layout.

@@ -39,8 +39,12 @@ struct Args {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
-    /// Also write the run's summary (members, wall time per member) with the command,
-    /// commit and machine to this result file.
+    /// Only report what --out holds so far (complete members per split, wall time per
+    /// member, the kinetic energy of a Taylor-Green family); simulates nothing.
+    #[arg(long)]
+    report: bool,
+    /// Also write the run's summary (members, wall time per member), or the report, with
+    /// the command, commit and machine to this result file.
     #[arg(long)]
     results: Option<PathBuf>,
 }
@@ -49,6 +53,14 @@ fn main() -> Result<()> {
     mrflow_app::init_logging();
     let args = Args::parse();
     let config = FamilyConfig::load(&args.family, &args.overrides)?;
+    if args.report {
+        let r = mrflow_app::family::report(&args.family, &config, &args.out)?;
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        if let Some(path) = &args.results {
+            mrflow_app::results::write(path, &r)?;
+        }
+        return Ok(());
+    }
     let device = args.device.device()?;
     let interrupt = mrflow_app::interrupt_flag()?;
     let opts = FamilyOptions {
