@@ -59,9 +59,15 @@ pub struct ResultFile<'a, T: Serialize> {
     pub data: &'a T,
 }
 
-/// The commit of the working tree (`git describe --always --dirty`), the `MRFLOW_COMMIT`
-/// environment variable, or `unknown`.
+/// The `MRFLOW_COMMIT` environment variable (set it when a binary runs outside the checkout
+/// it was built from), else the commit of the working directory's checkout (`git describe
+/// --always --dirty`), or `unknown`.
 pub fn commit() -> String {
+    if let Ok(c) = std::env::var("MRFLOW_COMMIT")
+        && !c.trim().is_empty()
+    {
+        return c.trim().to_string();
+    }
     std::process::Command::new("git")
         .args(["describe", "--always", "--dirty", "--abbrev=12"])
         .output()
@@ -70,7 +76,6 @@ pub fn commit() -> String {
         .and_then(|o| String::from_utf8(o.stdout).ok())
         .map(|s| s.trim().to_string())
         .filter(|s| !s.is_empty())
-        .or_else(|| std::env::var("MRFLOW_COMMIT").ok())
         .unwrap_or_else(|| "unknown".into())
 }
 
