@@ -6,8 +6,8 @@
 # split 100/50/50 by trajectory.
 #   family configs/families/tgv2d.yaml --out data/tgv2d
 # Difference from the recipe: the flow keeps the transport velocity (JAX-SPH's flow runs
-# without, tvf = 0). Ours without it loses 33% of the kinetic energy against the analytic
-# decay by t = 1 and 59% by t = 2; with it +1.8% and +3.7% (seed 0; README, "Datasets").
+# without, tvf = 0). Without it the kinetic energy is 31% below the analytic decay at t = 1
+# and 56% at t = 2; with it 1.5% and 3.2% above (README, "Dataset families").
 scene: ../scenes/tgv2d.yaml
 set:
   - "start={kind: relaxed, steps: 5000, noise: 0.25}"
