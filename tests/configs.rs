@@ -67,3 +67,24 @@ fn every_training_config_loads() {
     }
     assert!(n >= 2, "found {n} training configs");
 }
+
+#[test]
+fn every_family_config_loads_with_its_member_scenes() {
+    let dir = common::root().join("configs/families");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "yaml") {
+            let c = mrflow_app::family::FamilyConfig::load(&path, &[])
+                .unwrap_or_else(|e| panic!("{e:#}"));
+            let members = c.members();
+            assert_eq!(members.len(), 200, "{}", path.display());
+            for m in [&members[0], &members[199]] {
+                mrflow_sph::Scene::load(&dir.join(&c.scene), &m.overrides)
+                    .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "found {n} family configs");
+}

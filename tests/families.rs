@@ -111,7 +111,10 @@ fn a_family_is_split_by_trajectory_and_resumes_to_the_same_dataset() {
     let r = mrflow_app::family::report(&path, &c, &out).unwrap();
     assert_eq!((r.members, r.complete, r.timed), (4, [2, 1, 1], 4));
     assert!(r.member_wall_s.unwrap().min > 0.0);
-    assert_eq!(r.kinetic_energy.unwrap().relative_error[0].spread, last.spread);
+    assert_eq!(
+        r.kinetic_energy.unwrap().relative_error[0].spread,
+        last.spread
+    );
 
     // a rerun without --resume refuses; with it, nothing is left to do
     let e = format!(
@@ -287,4 +290,61 @@ fn relaxation_survives_particles_that_start_almost_on_top_of_each_other() {
             .fold(f64::INFINITY, f64::min);
         assert!(closest > 0.5 * 0.05, "seed {seed}: closest pair {closest}");
     }
+}
+
+#[test]
+fn members_that_draw_the_force_carry_it_into_both_layouts() {
+    let mut c =
+        FamilyConfig::load(&common::root().join("configs/families/tgv2d.yaml"), &[]).unwrap();
+    c.scene = "../scenes/rpf2d.yaml".into();
+    c.set = [
+        "dx=0.1",
+        "t_end=0.05",
+        "output.every=25",
+        "output.connectivity_radius=0.145",
+    ]
+    .map(String::from)
+    .to_vec();
+    c.trajectories = SplitCounts {
+        train: 2,
+        valid: 1,
+        test: 1,
+    };
+    c.vary = vec![mrflow_app::family::Vary {
+        key: "body_force.magnitude".into(),
+        range: [0.5, 2.0],
+        log: false,
+    }];
+    let path = common::root().join("configs/families/tgv2d.yaml");
+    let dev = common::cpu();
+    let root = common::temp_dir("family-force");
+    let out = root.join("rpf");
+    run_family(&path, &c, &options(&out, &dev, false)).unwrap();
+    let ds = mrflow_data::family::read(&out, 2).unwrap();
+    let drawn: Vec<f64> = c
+        .members()
+        .iter()
+        .map(|m| {
+            let o = m.overrides.last().unwrap();
+            o["body_force.magnitude=".len()..].parse().unwrap()
+        })
+        .collect();
+    let sequences: Vec<_> = [&ds.train, &ds.valid, &ds.test]
+        .iter()
+        .flat_map(|s| s.sequences.iter())
+        .collect();
+    for (q, &g) in sequences.iter().zip(&drawn) {
+        assert_eq!(
+            q.force(&ds.meta),
+            Some(&mrflow_graphs::BodyForce::ReversePoiseuille { magnitude: g })
+        );
+    }
+    assert!(drawn.iter().all(|g| (0.5..=2.0).contains(g)) && drawn[0] != drawn[1]);
+    #[cfg(feature = "hdf5")]
+    {
+        let lb = mrflow_data::lagrangebench::read(&out).unwrap();
+        assert_eq!(lb.train, ds.train, "each group keeps its own magnitude");
+        assert_eq!(lb.test, ds.test);
+    }
+    let _ = std::fs::remove_dir_all(&root);
 }

@@ -74,9 +74,19 @@ pub struct Sequence {
     pub n_frames: usize,
     /// Particles `N`.
     pub n_particles: usize,
+    /// This trajectory's body force where it differs from the dataset's (a family whose
+    /// members draw the force); `None`: the dataset's [`DatasetMeta::external_force`].
+    pub external_force: Option<BodyForce>,
 }
 
 impl Sequence {
+    /// The body force acting on this trajectory.
+    pub fn force<'a>(&'a self, meta: &'a DatasetMeta) -> Option<&'a BodyForce> {
+        self.external_force
+            .as_ref()
+            .or(meta.external_force.as_ref())
+    }
+
     /// Positions of frame `t`, `[N * dim]`.
     pub fn frame(&self, t: usize, dim: usize) -> &[f32] {
         let len = self.n_particles * dim;

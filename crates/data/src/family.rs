@@ -115,7 +115,9 @@ pub fn is_complete(dir: &Path) -> bool {
 
 /// Reads a family's complete members as a learning dataset, split by trajectory. Every
 /// member must share the dimension, particle count, box, time between frames, spacing,
-/// connectivity radius and body force of the first.
+/// connectivity radius and the kind of body force of the first; where the members' forces
+/// differ (a drawn magnitude), each sequence carries its own
+/// ([`crate::Sequence::external_force`]) and the metadata the first member's.
 ///
 /// # Errors
 /// When the index or a member is missing or malformed, a member is incomplete, members
@@ -135,6 +137,7 @@ pub fn read(dir: &Path, min_frames: usize) -> Result<LearnDataset, DataError> {
             ));
         }
         let (this, traj) = crate::mrflow::read_one(&mdir)?;
+        let this_force = this.external_force.clone();
         let n = traj.shape.1;
         match &meta {
             None => meta = Some((this, mdir.join(METADATA), n)),
@@ -142,7 +145,8 @@ pub fn read(dir: &Path, min_frames: usize) -> Result<LearnDataset, DataError> {
                 check_alike(first, first_path, *first_n, &this, &mdir, n)?;
             }
         }
-        let seq = crate::mrflow::sequence(&traj);
+        let mut seq = crate::mrflow::sequence(&traj);
+        seq.external_force = this_force;
         if m.split == SplitName::Train && seq.n_frames < min_frames {
             return Err(DataError::unusable(
                 mdir.display().to_string(),
@@ -165,6 +169,14 @@ pub fn read(dir: &Path, min_frames: usize) -> Result<LearnDataset, DataError> {
             "the family has no members",
         ));
     };
+    // a force per trajectory only where the members' forces differ
+    let mut all = splits.iter().flat_map(|s| &s.sequences);
+    let first = all.next().and_then(|q| q.external_force.clone());
+    if all.all(|q| q.external_force == first) {
+        for q in splits.iter_mut().flat_map(|s| s.sequences.iter_mut()) {
+            q.external_force = None;
+        }
+    }
     let [train, valid, test] = splits;
     Ok(LearnDataset {
         meta,
@@ -219,7 +231,9 @@ fn check_alike(
             format!("{:?} periodic {:?}", this.bounds, this.periodic),
         );
     }
-    if this.external_force != first.external_force {
+    // the force's kind is shared (it decides the features); its values may be drawn
+    let kind = |f: &Option<mrflow_graphs::BodyForce>| f.as_ref().map(std::mem::discriminant);
+    if kind(&this.external_force) != kind(&first.external_force) {
         return differs(
             "body_force",
             format!("{:?}", first.external_force),

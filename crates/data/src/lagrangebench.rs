@@ -387,7 +387,65 @@ fn read_sequence(file: &hdf5::File, at: Group<'_>, dim: usize) -> Result<Sequenc
         particle_type,
         n_frames,
         n_particles,
+        external_force: read_group_force(&group, at, dim)?,
     })
+}
+
+/// Attribute of a trajectory group with its own reverse Poiseuille magnitude (mrflow's
+/// families that draw it; LagrangeBench's reader ignores it and uses `force.py`).
+pub const GROUP_MAGNITUDE: &str = "g_ext_magnitude";
+/// Attribute of a trajectory group with its own constant acceleration `[dim]`.
+pub const GROUP_ACCELERATION: &str = "mrflow_acceleration";
+
+/// The body force a group carries of its own, if any.
+fn read_group_force(
+    group: &hdf5::Group,
+    at: Group<'_>,
+    dim: usize,
+) -> Result<Option<BodyForce>, DataError> {
+    let names = group
+        .attr_names()
+        .map_err(|e| at.fail(format!("listing attributes: {e}")))?;
+    let read = |name: &str| -> Result<Vec<f64>, DataError> {
+        group
+            .attr(name)
+            .and_then(|a| a.read_raw::<f64>())
+            .map_err(|e| at.fail(format!("attribute {name}: {e}")))
+    };
+    let force = if names.iter().any(|n| n == GROUP_MAGNITUDE) {
+        let v = read(GROUP_MAGNITUDE)?;
+        at.check(v.len() == 1 && v[0].is_finite(), || {
+            format!("attribute {GROUP_MAGNITUDE} must be one finite number, got {v:?}")
+        })?;
+        Some(BodyForce::ReversePoiseuille { magnitude: v[0] })
+    } else if names.iter().any(|n| n == GROUP_ACCELERATION) {
+        let v = read(GROUP_ACCELERATION)?;
+        at.check(v.len() == dim && v.iter().all(|x| x.is_finite()), || {
+            format!("attribute {GROUP_ACCELERATION} must be {dim} finite numbers, got {v:?}")
+        })?;
+        Some(BodyForce::Constant { acceleration: v })
+    } else {
+        None
+    };
+    Ok(force)
+}
+
+/// Writes a sequence's own body force as an attribute of its group.
+fn write_group_force(
+    group: &hdf5::Group,
+    at: Group<'_>,
+    force: &BodyForce,
+) -> Result<(), DataError> {
+    let (name, values) = match force {
+        BodyForce::ReversePoiseuille { magnitude } => (GROUP_MAGNITUDE, vec![*magnitude]),
+        BodyForce::Constant { acceleration } => (GROUP_ACCELERATION, acceleration.clone()),
+    };
+    group
+        .new_attr::<f64>()
+        .shape(values.len())
+        .create(name)
+        .and_then(|a| a.write_raw(&values))
+        .map_err(|e| at.fail(format!("writing attribute {name}: {e}")))
 }
 
 /// `position` of a group: the values, `T` and `N`.
@@ -670,6 +728,9 @@ fn write_h5(path: &Path, split: &Split, dim: usize) -> Result<(), DataError> {
             .with_data(ArrayView1::from(&s.particle_type[..]))
             .create("particle_type")
             .map_err(|e| at.fail(format!("writing particle_type: {e}")))?;
+        if let Some(force) = &s.external_force {
+            write_group_force(&group, at, force)?;
+        }
     }
     file.close().map_err(|e| fail(format!("closing: {e}")))
 }
@@ -913,6 +974,7 @@ mod tests {
                     particle_type: vec![0; 4],
                     n_frames: 3,
                     n_particles: 4,
+                    external_force: None,
                 }],
             },
             valid: Split::default(),

@@ -23,7 +23,7 @@
 //!
 //! // one particle moving at 0.01 per frame in a periodic unit square
 //! let positions: Vec<f32> = (0..8).flat_map(|t| [(0.01 * t as f32) % 1.0, 0.5]).collect();
-//! let split = Split { sequences: vec![Sequence { positions, particle_type: vec![0], n_frames: 8, n_particles: 1 }] };
+//! let split = Split { sequences: vec![Sequence { positions, particle_type: vec![0], n_frames: 8, n_particles: 1, external_force: None }] };
 //! let meta = DatasetMeta {
 //!     dim: 2, bounds: vec![[0.0, 1.0]; 2], periodic: vec![true; 2], dt: 1.0, dx: 0.1,
 //!     connectivity_radius: 0.15, external_force: None, stats: None,

@@ -15,7 +15,9 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use mrflow_graphs::{Capacity, GraphSample, HostGraph, PeriodicBox, Radius, SearchMethod, search};
+use mrflow_graphs::{
+    BodyForce, Capacity, GraphSample, HostGraph, PeriodicBox, Radius, SearchMethod, search,
+};
 
 use crate::dataset::{DatasetMeta, LearnDataset, Split};
 use crate::error::DataError;
@@ -24,11 +26,15 @@ use crate::window::{Window, random_walk_noise, windows};
 /// Stream offset of the epoch shuffles (the noise uses streams `0..steps`).
 const SHUFFLE_STREAM: u64 = 1 << 62;
 
-/// The body force at each position, `[n, dim]`, or `None` without one
+/// The body force `force` at each position, `[n, dim]`, or `None` without one
 /// ([`mrflow_graphs::BodyForce::at`], the solver's definition).
-pub fn force_field(meta: &DatasetMeta, bx: &PeriodicBox, positions: &[f32]) -> Option<Vec<f32>> {
-    let f = meta.external_force.as_ref()?;
-    let dim = meta.dim;
+pub fn force_field(
+    force: Option<&BodyForce>,
+    bx: &PeriodicBox,
+    positions: &[f32],
+) -> Option<Vec<f32>> {
+    let f = force?;
+    let dim = bx.dim();
     let mut out = vec![0.0f32; positions.len()];
     for (p, o) in positions.chunks_exact(dim).zip(out.chunks_exact_mut(dim)) {
         f.at(p, bx, o);
@@ -37,7 +43,7 @@ pub fn force_field(meta: &DatasetMeta, bx: &PeriodicBox, positions: &[f32]) -> O
 }
 
 /// The graph of one state for a rollout step: positions `[t, n, dim]` (oldest first), no
-/// target.
+/// target, the body force `force` (a trajectory's, [`crate::Sequence::force`]).
 ///
 /// # Errors
 /// Capacity and input errors of [`HostGraph::build`].
@@ -47,11 +53,12 @@ pub fn rollout_graph(
     positions: &[f32],
     n_frames: usize,
     particle_type: &[i32],
+    force: Option<&BodyForce>,
     capacity: Capacity,
 ) -> Result<HostGraph, DataError> {
     let n = particle_type.len();
     let current = &positions[(n_frames - 1) * n * meta.dim..];
-    let force = force_field(meta, bx, current);
+    let force = force_field(force, bx, current);
     let sample = GraphSample {
         positions,
         n_frames,
@@ -229,7 +236,7 @@ impl BatchSource {
             for (x, z) in target.iter_mut().zip(&noise[(t - 1) * len..]) {
                 *x += z;
             }
-            let force = force_field(meta, &self.bx, &positions[(t - 1) * len..]);
+            let force = force_field(seq.force(meta), &self.bx, &positions[(t - 1) * len..]);
             inputs.push((positions, target, force, &seq.particle_type));
         }
         let samples: Vec<GraphSample<'_>> = inputs
@@ -337,6 +344,7 @@ mod tests {
             particle_type: vec![0; n_side * n_side],
             n_frames: frames,
             n_particles: n_side * n_side,
+            external_force: None,
         };
         LearnDataset {
             meta: DatasetMeta {
@@ -359,6 +367,34 @@ mod tests {
                 sequences: vec![seq],
             },
         }
+    }
+
+    #[test]
+    fn a_trajectory_with_its_own_force_feeds_it_to_its_graphs() {
+        let mut ds = lattice_dataset(8);
+        ds.train.sequences[0].external_force =
+            Some(BodyForce::ReversePoiseuille { magnitude: 2.5 });
+        let ds = Arc::new(ds);
+        let cap = estimate_capacity(&ds.meta, &ds.train, 1, 1.2, 10).expect("capacity");
+        let src = BatchSource::new(ds.clone(), 6, 1, 0.0, 1, cap).expect("source");
+        let g = src.batch(0, &mut None).expect("batch");
+        let force = g.force.expect("the dataset has a body force");
+        // +2.5 along x below mid-height, -2.5 above; nothing across; padding zero
+        let t = g.n_frames - 1;
+        for i in 0..g.n_node {
+            let y = g.position_history[(t * g.capacity.nodes + i) * 2 + 1];
+            let want = if y <= 0.5 { 2.5 } else { -2.5 };
+            assert_eq!(
+                (force[2 * i], force[2 * i + 1]),
+                (want, 0.0),
+                "node {i} at y = {y}"
+            );
+        }
+        // the other splits keep the dataset's magnitude
+        assert_eq!(
+            ds.valid.sequences[0].force(&ds.meta),
+            Some(&BodyForce::ReversePoiseuille { magnitude: 1.0 })
+        );
     }
 
     #[test]

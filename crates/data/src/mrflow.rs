@@ -102,6 +102,7 @@ pub fn sequence(traj: &Trajectory) -> Sequence {
         particle_type: vec![0; n],
         n_frames: t,
         n_particles: n,
+        external_force: None,
     }
 }
 
@@ -136,6 +137,7 @@ fn split_in_time(traj: &Trajectory, fractions: [f64; 2]) -> Result<[Split; 3], D
                     particle_type: vec![0; n],
                     n_frames: b - a,
                     n_particles: n,
+                    external_force: None,
                 }]
             },
         }

@@ -261,6 +261,7 @@ mod tests {
             particle_type: vec![0],
             n_frames: frames,
             n_particles: 1,
+            external_force: None,
         }
     }
 

@@ -458,9 +458,14 @@ fn roll_one(
     let (history, truth) = w.frames(seq, t, dim);
     let start = Instant::now();
     let pred = sim
-        .rollout(history, &seq.particle_type, steps, opts.device, |s| {
-            on_step(s)
-        })
+        .rollout_forced(
+            history,
+            &seq.particle_type,
+            seq.force(&ds.meta),
+            steps,
+            opts.device,
+            on_step,
+        )
         .map_err(|e| {
             LearnError::Request(format!(
                 "trajectory {} of the {} split, window at frame {}: {e}",
@@ -540,6 +545,7 @@ fn write_outputs(
             particle_type: seq.particle_type.clone(),
             n_frames: t + steps,
             n_particles: r.n,
+            external_force: None,
         });
     }
     let types = Array1::from(split.sequences[rolled[0].trajectory].particle_type.clone());

@@ -236,7 +236,9 @@ impl Objective for NextAcceleration {
             let w = &all[i];
             let seq = &sequences[w.trajectory];
             let (history, truth) = w.frames(seq, t, ds.meta.dim);
-            let pred = sim.rollout(history, &seq.particle_type, w.steps, device, |_| ())?;
+            let force = seq.force(&ds.meta);
+            let pred =
+                sim.rollout_forced(history, &seq.particle_type, force, w.steps, device, |_| ())?;
             let mse = measure(ds, &pred, truth, seq.n_particles, None)?.mse_per_step;
             mse5 += horizon(&mse, 5) / chosen.len() as f64;
             mse20 += horizon(&mse, 20) / chosen.len() as f64;

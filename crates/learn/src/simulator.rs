@@ -141,6 +141,31 @@ impl LearnedSimulator {
         particle_type: &[i32],
         steps: usize,
         device: &Device,
+        on_step: impl FnMut(usize),
+    ) -> Result<Vec<f32>, LearnError> {
+        let force = self.spec.meta.external_force.clone();
+        self.rollout_forced(
+            history,
+            particle_type,
+            force.as_ref(),
+            steps,
+            device,
+            on_step,
+        )
+    }
+
+    /// [`LearnedSimulator::rollout`] under the body force `force` (a trajectory's own,
+    /// [`mrflow_data::Sequence::force`]) instead of the training data's.
+    ///
+    /// # Errors
+    /// As [`LearnedSimulator::rollout`].
+    pub fn rollout_forced(
+        &self,
+        history: &[f32],
+        particle_type: &[i32],
+        force: Option<&mrflow_graphs::BodyForce>,
+        steps: usize,
+        device: &Device,
         mut on_step: impl FnMut(usize),
     ) -> Result<Vec<f32>, LearnError> {
         let dim = self.spec.meta.dim;
@@ -166,6 +191,7 @@ impl LearnedSimulator {
                     &window,
                     t,
                     particle_type,
+                    force,
                     capacity,
                 ) {
                     Ok(g) => break g,

@@ -133,6 +133,7 @@ fn benchmark_spec(
             particle_type: types.to_vec(),
             n_frames: 6,
             n_particles: n,
+            external_force: None,
         }],
     };
     let capacity = estimate_capacity(meta, &split, 1, 1.2, 6)?;
@@ -253,7 +254,10 @@ pub fn bench_gns(gns: GnsConfig, radius: f64, device: &Device, repeats: usize) -
     let bx = meta.periodic_box()?;
     let mut host = None;
     let graph_ms = time_ms(repeats, || {
-        host = Some(rollout_graph(&meta, &bx, &frames, 6, &types, capacity)?);
+        let force = meta.external_force.as_ref();
+        host = Some(rollout_graph(
+            &meta, &bx, &frames, 6, &types, force, capacity,
+        )?);
         Ok(())
     })?;
     let host = host.context("no graph built")?;
