@@ -20,6 +20,18 @@ fn read_metrics(run: &Path) -> Result<Vec<MetricLine>, LearnError> {
     RunDir::new(run).metrics()
 }
 
+/// The logged training losses of a run, in order.
+fn train_losses(run: &Path) -> Vec<f64> {
+    read_metrics(run)
+        .expect("metrics")
+        .into_iter()
+        .filter_map(|l| match l {
+            MetricLine::Train { loss, .. } => Some(loss),
+            _ => None,
+        })
+        .collect()
+}
+
 fn weights_path(run: &Path, step: u64) -> PathBuf {
     RunDir::new(run).weights(step)
 }
@@ -96,14 +108,7 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
     let dir = common::temp_dir("learned-train");
     let s = run(&cfg, &dir, false, None);
     assert_eq!(s.step, 600);
-    let losses: Vec<f64> = read_metrics(&dir)
-        .expect("metrics")
-        .into_iter()
-        .filter_map(|l| match l {
-            MetricLine::Train { loss, .. } => Some(loss),
-            _ => None,
-        })
-        .collect();
+    let losses = train_losses(&dir);
     let (first, last) = (losses[0], losses[losses.len() - 1]);
     println!(
         "loss {first:.4} -> {last:.4} ({:.2} steps/s)",
@@ -324,16 +329,7 @@ fn training_and_rollout_on_wgpu_match_the_cpu() {
         )
         .unwrap_or_else(|e| panic!("{e:#}"));
     };
-    let losses = |dir: &Path| -> Vec<f64> {
-        read_metrics(dir)
-            .expect("metrics")
-            .into_iter()
-            .filter_map(|l| match l {
-                MetricLine::Train { loss, .. } => Some(loss),
-                _ => None,
-            })
-            .collect()
-    };
+    let losses = train_losses;
     // one step on the CPU, then the same checkpoint continued on each device
     let cpu_dir = common::temp_dir("learned-wgpu-cpu");
     go(&cpu_dir, &common::cpu(), false, Some(1));
@@ -420,5 +416,83 @@ fn a_validation_split_without_a_long_enough_window_stops_before_training() {
         "{err}"
     );
     assert!(!run_dir.exists(), "nothing written before the error");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn pushforward_trains_on_the_models_own_prediction_against_the_true_frame() {
+    use mrflow_data::loader::UnrollWindow;
+    use mrflow_learn::{ModelSpec, NextAcceleration, Objective};
+    let cfg = config(30, "");
+    let ds = load_dataset(&cfg.data.source, 6).unwrap();
+    let spec = ModelSpec::new(&cfg, &ds, 8.0).unwrap();
+    let objective = NextAcceleration::new(cfg.model, spec.clone());
+    let train_device = common::cpu().autodiff();
+    train_device.seed(3);
+    let model = objective.init(&train_device).unwrap();
+    let seq = &ds.train.sequences[0];
+    let (n, len) = (seq.n_particles, seq.n_particles * 2);
+    let history = seq.positions[..6 * len].to_vec();
+    let window = UnrollWindow {
+        history: history.clone(),
+        target: seq.frame(7, 2).to_vec(),
+        particle_type: seq.particle_type.clone(),
+        force: seq.force(&ds.meta).cloned(),
+        unroll: 1,
+    };
+    let sim = LearnedSimulator::with_model(cfg.model, spec, model.clone()).unwrap();
+    let g = objective
+        .pushforward(&model, &[window], sim.rollout_capacity(n), &train_device)
+        .unwrap();
+    let pred = sim
+        .rollout(&history, &seq.particle_type, 1, &common::cpu(), |_| ())
+        .unwrap();
+    // the graph's history: true frames 1..6, then the model's own step
+    let cap = g.capacity.nodes;
+    let frame = |f: usize| &g.position_history[f * cap * 2..f * cap * 2 + len];
+    for f in 0..5 {
+        assert_eq!(frame(f), seq.frame(f + 1, 2), "frame {f}");
+    }
+    assert_eq!(frame(5), &pred[..], "the unrolled step");
+    // its target: the acceleration from the predicted state to the true frame 7
+    let acc = g.target_acceleration.as_ref().unwrap();
+    let bx = ds.meta.periodic_box().unwrap();
+    let mut worst = 0.0f32;
+    for i in 0..n {
+        for k in 0..2 {
+            let (x1, x0, xm) = (
+                seq.frame(7, 2)[2 * i + k],
+                pred[2 * i + k],
+                frame(4)[2 * i + k],
+            );
+            let l = (bx.lengths()[k]) as f32;
+            let wrap = |d: f32| d - l * (d / l).round();
+            let want = wrap(x1 - x0) - wrap(x0 - xm);
+            worst = worst.max((acc[2 * i + k] - want).abs());
+        }
+    }
+    assert!(worst < 1e-6, "target acceleration off by {worst}");
+}
+
+#[test]
+fn training_with_pushforward_runs_and_learns() {
+    // pushforward starts once the model has learned something (LagrangeBench: at 20k of
+    // 500k steps): its own first predictions are poor, and the loss jumps when they
+    // become the inputs, then falls as the model learns to correct itself
+    let _serial = training_lock();
+    let mut cfg = config(160, "");
+    cfg.data.pushforward = Some(mrflow_data::loader::Pushforward {
+        steps: vec![0, 60],
+        unrolls: vec![0, 1],
+        probs: vec![1.0, 1.0],
+    });
+    let dir = common::temp_dir("learned-pushforward");
+    let s = run(&cfg, &dir, false, None);
+    assert_eq!(s.step, 160);
+    let losses = train_losses(&dir);
+    assert!(losses.iter().all(|l| l.is_finite()), "{losses:?}");
+    // the interval 60-70 is the first with unrolls, 150-160 the last (measured: 0.35 in
+    // 50-60, 3.5 in 60-70, 1.7 in 150-160)
+    assert!(losses[15] < losses[6], "{losses:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

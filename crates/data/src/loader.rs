@@ -25,6 +25,8 @@ use crate::window::{Window, random_walk_noise, windows};
 
 /// Stream offset of the epoch shuffles (the noise uses streams `0..steps`).
 const SHUFFLE_STREAM: u64 = 1 << 62;
+/// Stream offset of the pushforward draws.
+const PUSHFORWARD_STREAM: u64 = 1 << 61;
 
 /// The body force `force` at each position, `[n, dim]`, or `None` without one
 /// ([`mrflow_graphs::BodyForce::at`], the solver's definition).
@@ -120,6 +122,29 @@ pub fn estimate_capacity(
     })
 }
 
+/// The training windows of `frames` input frames (and a target), for batches of
+/// `batch_size`.
+fn training_windows(
+    dataset: &LearnDataset,
+    frames: usize,
+    batch_size: usize,
+) -> Result<Vec<Window>, DataError> {
+    let windows = windows(&dataset.train, frames).map_err(|e| match e {
+        DataError::Unusable { reason, .. } => DataError::unusable("the training split", reason),
+        other => other,
+    })?;
+    if batch_size == 0 || batch_size > windows.len() {
+        return Err(DataError::unusable(
+            "batch_size",
+            format!(
+                "must be between 1 and the {} training windows, got {batch_size}",
+                windows.len()
+            ),
+        ));
+    }
+    Ok(windows)
+}
+
 /// What makes the batches of a run.
 #[derive(Clone, Debug)]
 pub struct BatchSource {
@@ -131,6 +156,100 @@ pub struct BatchSource {
     noise_std: f64,
     seed: u64,
     capacity: Capacity,
+    pushforward: Option<Pushforward>,
+}
+
+/// LagrangeBench's pushforward schedule (Brandstetter et al. 2022): from training step
+/// `steps[i]` on, `unrolls[i]` unroll steps become possible, and each batch draws one of
+/// the possible counts with weights `probs`. With `k` unrolls the network first rolls the
+/// noisy input `k` steps out (no gradient) and is trained on its own prediction as input,
+/// against the true frame `k + 1` steps after the input.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pushforward {
+    /// First training step of each option, ascending, the first 0.
+    pub steps: Vec<u64>,
+    /// Unroll steps of each option.
+    pub unrolls: Vec<usize>,
+    /// Relative weight of each option.
+    pub probs: Vec<f64>,
+}
+
+impl Pushforward {
+    /// The most unroll steps any batch may take.
+    pub fn max_unroll(&self) -> usize {
+        self.unrolls.iter().copied().max().unwrap_or(0)
+    }
+
+    /// The unroll count of training step `step` for the uniform number `u` in `[0, 1)`.
+    pub fn draw(&self, step: u64, u: f64) -> usize {
+        let open: Vec<usize> = (0..self.steps.len())
+            .filter(|&i| self.steps[i] <= step)
+            .collect();
+        let total: f64 = open.iter().map(|&i| self.probs[i]).sum();
+        let mut acc = 0.0;
+        for &i in &open {
+            acc += self.probs[i] / total;
+            if u < acc {
+                return self.unrolls[i];
+            }
+        }
+        open.last().map_or(0, |&i| self.unrolls[i])
+    }
+
+    /// Checks the lists; keys are relative to the section.
+    ///
+    /// # Errors
+    /// Lists of different lengths, empty, not ascending from 0, or a weight that is not
+    /// positive and finite.
+    pub fn validate(&self) -> Result<(), mrflow_io::Invalid> {
+        use mrflow_io::Invalid;
+        let n = self.steps.len();
+        Invalid::check(n >= 1, "steps", "[]", "needs at least one option")?;
+        Invalid::check(
+            self.unrolls.len() == n && self.probs.len() == n,
+            "unrolls",
+            format!("{:?}", self.unrolls),
+            format!("steps, unrolls and probs need one entry each per option ({n})"),
+        )?;
+        Invalid::check(
+            self.steps[0] == 0 && self.steps.windows(2).all(|w| w[0] <= w[1]),
+            "steps",
+            format!("{:?}", self.steps),
+            "must ascend from 0",
+        )?;
+        Invalid::check(
+            self.probs.iter().all(|p| p.is_finite() && *p > 0.0),
+            "probs",
+            format!("{:?}", self.probs),
+            "must be finite and > 0",
+        )
+    }
+}
+
+/// One training sample to unroll before its loss: the noisy input, the true frame the
+/// last unroll step is trained against, and how many steps to unroll.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UnrollWindow {
+    /// `[input_frames, n, dim]`, noise added.
+    pub history: Vec<f32>,
+    /// `[n, dim]`, the true frame `unroll + 1` steps after the input.
+    pub target: Vec<f32>,
+    /// `[n]`.
+    pub particle_type: Vec<i32>,
+    /// The trajectory's body force.
+    pub force: Option<BodyForce>,
+    /// Unroll steps (at least 1).
+    pub unroll: usize,
+}
+
+/// What the loader hands the training loop.
+#[derive(Clone, Debug)]
+pub enum TrainBatch {
+    /// A graph ready for the loss.
+    Graph(Box<HostGraph>),
+    /// Windows to unroll first (pushforward), then batch.
+    Unroll(Vec<UnrollWindow>),
 }
 
 impl BatchSource {
@@ -147,19 +266,7 @@ impl BatchSource {
         seed: u64,
         capacity: Capacity,
     ) -> Result<Self, DataError> {
-        let windows = windows(&dataset.train, input_frames).map_err(|e| match e {
-            DataError::Unusable { reason, .. } => DataError::unusable("the training split", reason),
-            other => other,
-        })?;
-        if batch_size == 0 || batch_size > windows.len() {
-            return Err(DataError::unusable(
-                "batch_size",
-                format!(
-                    "must be between 1 and the {} training windows, got {batch_size}",
-                    windows.len()
-                ),
-            ));
-        }
+        let windows = training_windows(&dataset, input_frames, batch_size)?;
         let bx = dataset.meta.periodic_box()?;
         Ok(Self {
             dataset,
@@ -170,7 +277,86 @@ impl BatchSource {
             noise_std,
             seed,
             capacity,
+            pushforward: None,
         })
+    }
+
+    /// The same source with a pushforward schedule: windows keep room for the most unroll
+    /// steps, and [`BatchSource::sample`] hands out windows to unroll.
+    ///
+    /// # Errors
+    /// As [`BatchSource::new`], with the unroll steps added to the window length.
+    pub fn with_pushforward(mut self, pushforward: Option<Pushforward>) -> Result<Self, DataError> {
+        let extra = pushforward.as_ref().map_or(0, Pushforward::max_unroll);
+        self.windows = training_windows(&self.dataset, self.input_frames + extra, self.batch_size)?;
+        self.pushforward = pushforward;
+        Ok(self)
+    }
+    /// What training step `step` trains on: a graph, or (pushforward, when the step draws
+    /// unroll steps) the windows to unroll. The draw uses its own seeded stream, so the
+    /// windows and the noise are those of [`BatchSource::batch`].
+    ///
+    /// # Errors
+    /// As [`BatchSource::batch`].
+    pub fn sample(
+        &self,
+        step: u64,
+        cache: &mut Option<(u64, Vec<usize>)>,
+    ) -> Result<TrainBatch, DataError> {
+        let unroll = self.pushforward.as_ref().map_or(0, |p| {
+            let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+            rng.set_stream(PUSHFORWARD_STREAM + step);
+            p.draw(step, rand::Rng::random::<f64>(&mut rng))
+        });
+        if unroll == 0 {
+            return Ok(TrainBatch::Graph(Box::new(self.batch(step, cache)?)));
+        }
+        let (order, first) = self.order(step, cache);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(step);
+        let (meta, t) = (&self.dataset.meta, self.input_frames);
+        let dim = meta.dim;
+        Ok(TrainBatch::Unroll(
+            order[first..first + self.batch_size]
+                .iter()
+                .map(|&w| {
+                    let Window { sequence, start } = self.windows[w];
+                    let seq = &self.dataset.train.sequences[sequence];
+                    let len = seq.n_particles * dim;
+                    let mut history = seq.positions[start * len..(start + t) * len].to_vec();
+                    let noise =
+                        random_walk_noise(&mut rng, t, seq.n_particles, dim, self.noise_std);
+                    for (p, z) in history.iter_mut().zip(&noise) {
+                        *p += z;
+                    }
+                    UnrollWindow {
+                        history,
+                        target: seq.frame(start + t + unroll, dim).to_vec(),
+                        particle_type: seq.particle_type.clone(),
+                        force: seq.force(meta).cloned(),
+                        unroll,
+                    }
+                })
+                .collect(),
+        ))
+    }
+
+    /// The current epoch's window order and the first window of `step`'s batch.
+    fn order<'c>(
+        &self,
+        step: u64,
+        cache: &'c mut Option<(u64, Vec<usize>)>,
+    ) -> (&'c [usize], usize) {
+        let per_epoch = self.batches_per_epoch();
+        let epoch = step / per_epoch;
+        if cache.as_ref().is_none_or(|(e, _)| *e != epoch) {
+            *cache = Some((epoch, self.epoch_order(epoch)));
+        }
+        let order: &[usize] = match cache {
+            Some((_, order)) => order,
+            None => unreachable!("the cache was filled above"),
+        };
+        (order, ((step % per_epoch) as usize) * self.batch_size)
     }
 
     /// Training windows.
@@ -205,16 +391,7 @@ impl BatchSource {
         step: u64,
         cache: &mut Option<(u64, Vec<usize>)>,
     ) -> Result<HostGraph, DataError> {
-        let per_epoch = self.batches_per_epoch();
-        let epoch = step / per_epoch;
-        if cache.as_ref().is_none_or(|(e, _)| *e != epoch) {
-            *cache = Some((epoch, self.epoch_order(epoch)));
-        }
-        let order: &[usize] = match cache {
-            Some((_, order)) => order,
-            None => unreachable!("the cache was filled above"),
-        };
-        let first = ((step % per_epoch) as usize) * self.batch_size;
+        let (order, first) = self.order(step, cache);
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         rng.set_stream(step);
         let meta = &self.dataset.meta;
@@ -257,7 +434,7 @@ impl BatchSource {
 }
 
 /// A batch and its step, or why it could not be made.
-pub type Batch = Result<(u64, HostGraph), DataError>;
+pub type Batch = Result<(u64, TrainBatch), DataError>;
 
 /// Makes batches `steps` in order on a worker thread, `prefetch` ahead.
 pub struct Loader {
@@ -280,7 +457,7 @@ impl Loader {
                     if flag.load(Ordering::Relaxed) {
                         break;
                     }
-                    let b = source.batch(step, &mut cache).map(|g| (step, g));
+                    let b = source.sample(step, &mut cache).map(|g| (step, g));
                     let failed = b.is_err();
                     if tx.send(b).is_err() || failed {
                         break;
@@ -398,6 +575,76 @@ mod tests {
     }
 
     #[test]
+    fn the_pushforward_schedule_opens_options_by_step_and_weighs_them() {
+        let p = Pushforward {
+            steps: vec![0, 100],
+            unrolls: vec![0, 2],
+            probs: vec![3.0, 1.0],
+        };
+        assert!(p.validate().is_ok());
+        assert_eq!(p.max_unroll(), 2);
+        assert!(
+            (0..10).all(|k| p.draw(50, k as f64 / 10.0) == 0),
+            "only 0 before step 100"
+        );
+        assert_eq!(p.draw(200, 0.74), 0);
+        assert_eq!(p.draw(200, 0.76), 2);
+        let bad = |steps: Vec<u64>, unrolls: Vec<usize>, probs: Vec<f64>| {
+            Pushforward {
+                steps,
+                unrolls,
+                probs,
+            }
+            .validate()
+            .unwrap_err()
+            .key
+        };
+        assert_eq!(bad(vec![5], vec![1], vec![1.0]), "steps");
+        assert_eq!(bad(vec![0, 10], vec![1], vec![1.0, 1.0]), "unrolls");
+        assert_eq!(bad(vec![0, 10, 5], vec![0, 1, 2], vec![1.0; 3]), "steps");
+        assert_eq!(bad(vec![0], vec![1], vec![0.0]), "probs");
+    }
+
+    #[test]
+    fn a_pushforward_sample_is_the_batch_input_and_the_frame_after_its_unroll() {
+        let ds = Arc::new(lattice_dataset(20));
+        let cap = estimate_capacity(&ds.meta, &ds.train, 1, 1.2, 10).expect("capacity");
+        let always = Pushforward {
+            steps: vec![0],
+            unrolls: vec![2],
+            probs: vec![1.0],
+        };
+        let src = BatchSource::new(ds.clone(), 6, 1, 3e-4, 5, cap)
+            .and_then(|s| s.with_pushforward(Some(always)))
+            .expect("source");
+        // windows keep room for 2 unroll steps: 20 - 6 - 2 = 12
+        assert_eq!(src.n_windows(), 12);
+        let mut cache = None;
+        for step in [0, 3, 11] {
+            let plain = src.batch(step, &mut cache).expect("batch");
+            let TrainBatch::Unroll(w) = src.sample(step, &mut cache).expect("sample") else {
+                panic!("every step unrolls");
+            };
+            assert_eq!((w.len(), w[0].unroll), (1, 2));
+            // the same window and noise as the plain batch (its real nodes)
+            let (n, cap_n) = (64, plain.capacity.nodes);
+            for f in 0..6 {
+                let got = &w[0].history[f * n * 2..(f + 1) * n * 2];
+                let want = &plain.position_history[f * cap_n * 2..f * cap_n * 2 + n * 2];
+                assert_eq!(got, want, "step {step}, frame {f}");
+            }
+            // the random walk starts at zero, so the oldest input frame is a true frame:
+            // it names the window, and the target is the true frame 2 + 1 steps after the
+            // input (no noise)
+            let seq = &ds.train.sequences[0];
+            let start = (0..seq.n_frames)
+                .find(|&s| seq.frame(s, 2) == &w[0].history[..n * 2])
+                .expect("the oldest frame is noise-free");
+            assert_eq!(w[0].target, seq.frame(start + 8, 2), "step {step}");
+        }
+    }
+
+    #[test]
     fn batches_are_a_function_of_seed_and_step() {
         let ds = Arc::new(lattice_dataset(20));
         let cap = estimate_capacity(&ds.meta, &ds.train, 2, 1.2, 100).expect("capacity");
@@ -415,7 +662,10 @@ mod tests {
         let mut loader = Loader::spawn(src.clone(), 4..10, 2);
         for want in &direct[4..] {
             let (_, got) = loader.next_batch().expect("batch").expect("ok");
-            assert_eq!(&got, want);
+            match got {
+                TrainBatch::Graph(g) => assert_eq!(&*g, want),
+                TrainBatch::Unroll(_) => panic!("no pushforward was asked for"),
+            }
         }
         assert!(loader.next_batch().is_none());
         // different steps differ (order and noise)

@@ -69,6 +69,10 @@ pub struct DataConfig {
     /// carries over between datasets of different speeds. Not with `noise_std`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise_relative: Option<f64>,
+    /// LagrangeBench's pushforward schedule (default: none; see
+    /// [`mrflow_data::loader::Pushforward`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pushforward: Option<mrflow_data::loader::Pushforward>,
     /// Edge capacity over the most edges seen in the training frames (default: `1.2`).
     #[serde(default = "default_headroom")]
     pub edge_headroom: f64,
@@ -258,6 +262,9 @@ impl Validate for RunConfig {
         )?;
         if let Some(n) = d.noise_std {
             Invalid::non_negative("data.noise_std", n)?;
+        }
+        if let Some(p) = &d.pushforward {
+            p.validate().map_err(|e| e.within("data.pushforward"))?;
         }
         if let Some(n) = d.noise_relative {
             Invalid::non_negative("data.noise_relative", n)?;

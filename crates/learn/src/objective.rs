@@ -9,8 +9,9 @@ use std::sync::Arc;
 use burn::module::Module;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
+use mrflow_data::loader::UnrollWindow;
 use mrflow_data::{LearnDataset, SplitName};
-use mrflow_graphs::{GraphsTuple, HostGraph};
+use mrflow_graphs::{Capacity, GraphSample, GraphsTuple, HostGraph};
 use mrflow_layers::backprop::HostGns;
 use mrflow_layers::{DecoderKind, Gns, GnsConfig, GnsOutput, gaussian_nll, masked_mse};
 use mrflow_metrics::horizon;
@@ -37,6 +38,24 @@ pub trait Objective {
     /// # Shapes
     /// Returns `[1]`.
     fn loss(&self, model: &Self::Model, batch: &GraphsTuple) -> Tensor<1>;
+
+    /// The graph a pushforward batch trains on: `windows` unrolled by `model` (no gradient).
+    /// The default has no pushforward.
+    ///
+    /// # Errors
+    /// Always for the default; a failed unroll otherwise.
+    fn pushforward(
+        &self,
+        model: &Self::Model,
+        windows: &[UnrollWindow],
+        capacity: Capacity,
+        device: &Device,
+    ) -> Result<HostGraph, LearnError> {
+        let _ = (model, windows, capacity, device);
+        Err(LearnError::Request(
+            "this objective does not support pushforward (data.pushforward)".into(),
+        ))
+    }
 
     /// The loss of one batch (`host` on the host, `batch` on the training device) and the
     /// gradient of every parameter. The default differentiates [`Objective::loss`] with
@@ -151,6 +170,62 @@ impl Objective for NextAcceleration {
 
     fn loss(&self, model: &Gns, g: &GraphsTuple) -> Tensor<1> {
         self.loss_of(forward(&self.spec, model, g), g)
+    }
+
+    fn pushforward(
+        &self,
+        model: &Gns,
+        windows: &[UnrollWindow],
+        capacity: Capacity,
+        device: &Device,
+    ) -> Result<HostGraph, LearnError> {
+        let sim = LearnedSimulator::with_model(self.gns, self.spec.clone(), model.clone())?;
+        let (t, dim) = (self.spec.input_frames(), self.spec.meta.dim);
+        let mut histories = Vec::with_capacity(windows.len());
+        for w in windows {
+            let n = w.particle_type.len();
+            let pred = sim.rollout_forced(
+                &w.history,
+                &w.particle_type,
+                w.force.as_ref(),
+                w.unroll,
+                &device.clone().without_autodiff(),
+                |_| (),
+            )?;
+            // the last t frames of input + prediction
+            let mut all = w.history.clone();
+            all.extend_from_slice(&pred);
+            histories.push(all[all.len() - t * n * dim..].to_vec());
+        }
+        let bx = self.spec.meta.periodic_box()?;
+        let forces: Vec<Option<Vec<f32>>> = windows
+            .iter()
+            .zip(&histories)
+            .map(|(w, h)| {
+                let len = w.particle_type.len() * dim;
+                mrflow_data::loader::force_field(w.force.as_ref(), &bx, &h[(t - 1) * len..])
+            })
+            .collect();
+        let samples: Vec<GraphSample<'_>> = windows
+            .iter()
+            .zip(&histories)
+            .zip(&forces)
+            .map(|((w, h), f)| GraphSample {
+                positions: h,
+                n_frames: t,
+                particle_type: &w.particle_type,
+                mass: None,
+                is_coarse: None,
+                target: Some(&w.target),
+                force: f.as_deref(),
+            })
+            .collect();
+        Ok(HostGraph::build(
+            &samples,
+            &bx,
+            self.spec.meta.connectivity_radius,
+            capacity,
+        )?)
     }
 
     fn gradients(

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::prelude::*;
-use mrflow_data::loader::{BatchSource, Loader, estimate_capacity};
+use mrflow_data::loader::{BatchSource, Loader, TrainBatch, estimate_capacity};
 use mrflow_data::{LearnDataset, SplitName};
 
 use crate::config::{RunConfig, load_dataset};
@@ -135,7 +135,8 @@ pub fn train_gns(
         d.noise_std(&spec.stats),
         cfg.seed,
         capacity,
-    )?;
+    )?
+    .with_pushforward(d.pushforward.clone())?;
     let objective = NextAcceleration::new(cfg.model, spec)
         .with_validation(
             ds,
@@ -328,6 +329,7 @@ pub fn fit<O: Objective>(
     };
     let (start, end) = (state.step, cfg.schedule.steps);
     let stop_at = opts.max_steps.map_or(end, |m| (start + m).min(end));
+    let capacity = source.capacity();
     let mut loader = Loader::spawn(source, start..stop_at, cfg.data.prefetch);
     monitor.start(start, end);
     let mut interval = Interval::new();
@@ -343,7 +345,12 @@ pub fn fit<O: Objective>(
                 "the loader stopped before step {step}"
             )));
         };
-        let host = batch?.1;
+        let host = match batch?.1 {
+            TrainBatch::Graph(g) => *g,
+            TrainBatch::Unroll(windows) => {
+                objective.pushforward(&model, &windows, capacity, &device)?
+            }
+        };
         let g = host.to_device(&device);
         let (value, grads) = objective.gradients(&model, &host, &g)?;
         if !value.is_finite() {
