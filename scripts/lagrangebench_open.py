@@ -63,13 +63,14 @@ def main():
     ap.add_argument("--input", type=int, default=6)
     ap.add_argument("--rollout", type=int, default=20)
     ap.add_argument("--name", default=None, help="dataset name (default: from the path)")
+    ap.add_argument("--splits", default="train,valid,test", help="comma-separated splits to open")
     args = ap.parse_args()
     stand_ins()
     spec = importlib.util.spec_from_file_location("lb_data", args.data_py)
     data = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(data)
     ok = True
-    for split in ["train", "valid", "test"]:
+    for split in args.splits.split(","):
         extra = 0 if split == "train" else args.rollout
         try:
             ds = data.H5Dataset(
