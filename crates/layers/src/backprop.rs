@@ -334,42 +334,59 @@ impl HostMlp {
         }
     }
 
-    /// `[rows, width]` filled with the first layer's bias.
-    fn start(&self, rows: usize) -> Vec<f32> {
-        let w = self.width();
-        match &self.input[0].b {
-            Some(b) => b.iter().copied().cycle().take(rows * w).collect(),
-            None => vec![0.0; rows * w],
-        }
-    }
-
     fn d_out(&self) -> usize {
         self.hidden.last().map_or(self.width(), |l| l.d_out)
     }
 
-    /// The rest of the MLP after the first layer's pre-activation `pre` (`[rows, width]`):
-    /// the output and the tape. Blocks of [`ROWS`] rows run on the threads, each through
-    /// every layer while it is in cache.
-    fn finish(&self, mut pre: Vec<f32>, rows: usize) -> (Vec<f32>, MlpTape) {
+    /// The whole MLP on `rows` rows, block by block: `first(row0, rows, pre)` writes a
+    /// block's first-layer pre-activation (bias included) into `pre`, in cache; the rest
+    /// follows (hidden layers, LayerNorm), and the tape keeps what the backward pass needs.
+    fn forward_blocks(
+        &self,
+        rows: usize,
+        first: impl Fn(usize, usize, &mut [f32]) + Sync,
+    ) -> (Vec<f32>, MlpTape) {
         let (w, d_out) = (self.width(), self.d_out());
         let mut out = vec![0.0f32; rows * d_out];
-        let blocks = pre
-            .par_chunks_mut(ROWS * w)
-            .zip(out.par_chunks_mut(ROWS * d_out))
-            .map(|(pre, out)| {
+        let blocks = out
+            .par_chunks_mut(ROWS * d_out)
+            .enumerate()
+            .map(|(k, out)| {
+                let n = out.len() / d_out;
+                let mut pre = vec![0.0f32; n * w];
+                first(k * ROWS, n, &mut pre);
                 let mut tape = BlockTape {
                     relu: Vec::new(),
                     xhat: Vec::new(),
                     inv: Vec::new(),
                 };
-                finish_block(self.simd, self, pre, out, &mut tape);
+                finish_block(self.simd, self, &mut pre, out, &mut tape);
                 tape
             })
             .collect();
         (out, MlpTape { rows, blocks })
     }
 
-    /// [`HostMlp::finish`] on one block of rows (`pre` is scratch afterwards).
+    /// `pre[n, width] = b + x W` for the first layer's block `k` (its bias only for the
+    /// first block), on the calling thread.
+    #[inline(always)]
+    fn first_block(&self, k: usize, x: &[f32], n: usize, pre: &mut [f32], add: bool) {
+        let l = &self.input[k];
+        if !add {
+            match &l.b {
+                Some(b) => {
+                    for row in pre.chunks_exact_mut(l.d_out) {
+                        row.copy_from_slice(b);
+                    }
+                }
+                None => pre.fill(0.0),
+            }
+        }
+        mm_local(pre, x, false, &l.w, false, n, l.d_in, l.d_out, true);
+    }
+
+    /// [`HostMlp::forward_blocks`] after the first layer, on one block of rows (`pre` is
+    /// scratch afterwards).
     #[inline(always)]
     fn finish_block(&self, pre: &mut [f32], out: &mut [f32], tape: &mut BlockTape) {
         let n = pre.len() / self.width();
@@ -416,7 +433,7 @@ impl HostMlp {
         *tape = BlockTape { relu, xhat, inv };
     }
 
-    /// Backward through [`HostMlp::finish`]: adds the hidden layers' and the norm's
+    /// Backward through [`HostMlp::forward_blocks`]: adds the hidden layers' and the norm's
     /// gradients to `g` and returns the gradient of the first layer's pre-activation
     /// (the caller owns the first layer's inputs). Each block's partial gradients are
     /// summed in block order, so the result does not depend on the threads.
@@ -640,27 +657,23 @@ impl HostLayer {
         let w = self.edge.width();
         let mut p = vec![0.0f32; n_node * 2 * w];
         mm(&mut p, h, false, &self.sr, false, n_node, lat, 2 * w, false);
-        let mut pre = self.edge.start(n_edge);
-        pre.par_chunks_mut(w).enumerate().for_each(|(t, row)| {
-            let (ps, pr) = (senders[t] * 2 * w, receivers[t] * 2 * w + w);
-            for (k, o) in row.iter_mut().enumerate() {
-                *o += p[ps + k] + p[pr + k];
+        let edge = &self.edge;
+        let (m, edge_tape) = edge.forward_blocks(n_edge, |r0, n, pre| {
+            edge.first_block(0, &e[r0 * lat..(r0 + n) * lat], n, pre, false);
+            for (t, row) in pre.chunks_exact_mut(w).enumerate() {
+                let (ps, pr) = (senders[r0 + t] * 2 * w, receivers[r0 + t] * 2 * w + w);
+                for ((o, a), b) in row.iter_mut().zip(&p[ps..ps + w]).zip(&p[pr..pr + w]) {
+                    *o += a + b;
+                }
             }
         });
-        let we = &self.edge.input[0];
-        mm(&mut pre, e, false, &we.w, false, n_edge, lat, w, true);
-        let (m, edge_tape) = self.edge.finish(pre, n_edge);
         let mut agg = vec![0.0f32; n_node * lat];
         by_receiver.sum_into(&mut agg, lat, 0, &m, lat);
-        let mut npre = self.node.start(n_node);
-        let (uh, ua) = (&self.node.input[0], &self.node.input[1]);
-        mm(
-            &mut npre, h, false, &uh.w, false, n_node, lat, uh.d_out, true,
-        );
-        mm(
-            &mut npre, &agg, false, &ua.w, false, n_node, lat, ua.d_out, true,
-        );
-        let (u, node_tape) = self.node.finish(npre, n_node);
+        let node = &self.node;
+        let (u, node_tape) = node.forward_blocks(n_node, |r0, n, pre| {
+            node.first_block(0, &h[r0 * lat..(r0 + n) * lat], n, pre, false);
+            node.first_block(1, &agg[r0 * lat..(r0 + n) * lat], n, pre, true);
+        });
         let h_in = h.clone();
         h.par_iter_mut().zip(&u).for_each(|(x, d)| *x += d);
         let e_in = if !last {
@@ -826,10 +839,10 @@ impl HostGns {
         let edges = edges[..n_edge * f_edge].to_vec();
         let lat = self.latent;
         let encode = |mlp: &HostMlp, x: &[f32], rows: usize| {
-            let mut pre = mlp.start(rows);
-            let l = &mlp.input[0];
-            mm(&mut pre, x, false, &l.w, false, rows, l.d_in, l.d_out, true);
-            mlp.finish(pre, rows)
+            let f = mlp.input[0].d_in;
+            mlp.forward_blocks(rows, |r0, n, pre| {
+                mlp.first_block(0, &x[r0 * f..(r0 + n) * f], n, pre, false);
+            })
         };
         let (mut h, node_encoder) = encode(&self.node_encoder, nodes, n_node);
         let (mut e, edge_encoder) = encode(&self.edge_encoder, &edges, n_edge);
