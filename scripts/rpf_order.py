@@ -16,13 +16,11 @@ scipy; writes the figures with the command, commit and machine, atomically.
 import argparse
 import json
 import os
-import platform
-import subprocess
-import sys
-import time
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from provenance import write_results
 
 
 def main():
@@ -62,21 +60,7 @@ def main():
         r = rows[-1]
         print(f"t = {r['time']:6.1f}  vy rms {r['vy_rms']:.2e}  u_x error {r['ux_profile_rms_error']:.2e}"
               f"  peak {r['ux_peak']:.3f}  nn/dx {nn.mean():.3f} +- {nn.std():.4f} (min {nn.min():.3f})")
-    try:
-        commit = subprocess.check_output(["git", "describe", "--always", "--dirty", "--abbrev=12"],
-                                         text=True).strip()
-    except Exception:
-        commit = "unknown"
-    out = {"command": " ".join([sys.executable] + sys.argv), "commit": commit,
-           "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-           "machine": {"threads": os.cpu_count(), "os": platform.platform(),
-                       "python": platform.python_version(), "numpy": np.__version__},
-           "data": rows}
-    os.makedirs(os.path.dirname(a.results) or ".", exist_ok=True)
-    tmp = a.results + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=2)
-    os.replace(tmp, a.results)
+    write_results(a.results, rows, numpy=np.__version__)
 
 
 if __name__ == "__main__":

@@ -8,16 +8,13 @@ commit and machine, like the mrflow binaries.
     python3 scripts/scipy_neighbors.py --results results/scipy_neighbors.json
 """
 import argparse
-import json
-import os
-import platform
-import subprocess
-import sys
 import time
 
 import numpy as np
 import scipy
 from scipy.spatial import cKDTree
+
+from provenance import write_results
 
 
 def search(points, r):
@@ -52,30 +49,7 @@ def main():
                      "ms": {"median": ms[len(ms) // 2], "min": ms[0], "max": ms[-1],
                             "repeats": len(ms)}})
         print(f"| {n} | scipy cKDTree | {len(s)} | {ms[len(ms)//2]:.2f} ({ms[0]:.2f}-{ms[-1]:.2f}) |")
-    try:
-        commit = subprocess.check_output(["git", "describe", "--always", "--dirty", "--abbrev=12"],
-                                         text=True).strip()
-    except Exception:
-        commit = "unknown"
-    cpu = "unknown"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    out = {"command": " ".join([sys.executable] + sys.argv), "commit": commit,
-           "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-           "machine": {"cpu": cpu, "threads": os.cpu_count(), "os": platform.platform(),
-                       "python": platform.python_version(), "scipy": scipy.__version__,
-                       "numpy": np.__version__},
-           "data": rows}
-    os.makedirs(os.path.dirname(a.results) or ".", exist_ok=True)
-    tmp = a.results + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=2)
-    os.replace(tmp, a.results)
+    write_results(a.results, rows, scipy=scipy.__version__, numpy=np.__version__)
 
 
 if __name__ == "__main__":

@@ -294,8 +294,7 @@ fn relaxation_survives_particles_that_start_almost_on_top_of_each_other() {
 
 #[test]
 fn members_that_draw_the_force_carry_it_into_both_layouts() {
-    let mut c =
-        FamilyConfig::load(&common::root().join("configs/families/tgv2d.yaml"), &[]).unwrap();
+    let (path, mut c) = config();
     c.scene = "../scenes/rpf2d.yaml".into();
     c.set = [
         "dx=0.1",
@@ -305,17 +304,11 @@ fn members_that_draw_the_force_carry_it_into_both_layouts() {
     ]
     .map(String::from)
     .to_vec();
-    c.trajectories = SplitCounts {
-        train: 2,
-        valid: 1,
-        test: 1,
-    };
     c.vary = vec![mrflow_app::family::Vary {
         key: "body_force.magnitude".into(),
         range: [0.5, 2.0],
         log: false,
     }];
-    let path = common::root().join("configs/families/tgv2d.yaml");
     let dev = common::cpu();
     let root = common::temp_dir("family-force");
     let out = root.join("rpf");

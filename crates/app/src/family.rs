@@ -305,6 +305,25 @@ fn scenes(config_path: &Path, config: &FamilyConfig, members: &[Member]) -> Resu
         .collect()
 }
 
+/// The members of `config` and their scenes (loaded first, so that a bad one fails before
+/// anything is written), with the family directory `out` created or checked against them.
+fn open(
+    config_path: &Path,
+    config: &FamilyConfig,
+    out: &Path,
+    resume: bool,
+) -> Result<(Vec<Member>, Vec<Scene>)> {
+    let members = config.members();
+    let scenes = scenes(config_path, config, &members)?;
+    let index = FamilyIndex {
+        format: FORMAT.into(),
+        config: serde_json::to_value(config)?,
+        members,
+    };
+    open_index(out, resume, &index)?;
+    Ok((index.members, scenes))
+}
+
 /// Creates or checks the family directory and its index.
 fn open_index(out: &Path, resume: bool, index: &FamilyIndex) -> Result<()> {
     let path = out.join(FAMILY);
@@ -402,14 +421,7 @@ pub struct FamilyReport {
 /// When `out` holds another family, a member's scene does not load or a trajectory
 /// cannot be read.
 pub fn report(config_path: &Path, config: &FamilyConfig, out: &Path) -> Result<FamilyReport> {
-    let members = config.members();
-    let scenes = scenes(config_path, config, &members)?;
-    let index = FamilyIndex {
-        format: FORMAT.into(),
-        config: serde_json::to_value(config)?,
-        members: members.clone(),
-    };
-    open_index(out, true, &index)?;
+    let (members, scenes) = open(config_path, config, out, true)?;
     let mut complete = [0usize; 3];
     let mut walls = Vec::new();
     for m in &members {
@@ -447,14 +459,7 @@ pub fn run_family(
     opts: &FamilyOptions,
 ) -> Result<FamilySummary> {
     let started = Instant::now();
-    let members = config.members();
-    let scenes = scenes(config_path, config, &members)?;
-    let index = FamilyIndex {
-        format: FORMAT.into(),
-        config: serde_json::to_value(config)?,
-        members: members.clone(),
-    };
-    open_index(opts.out, opts.resume, &index)?;
+    let (members, scenes) = open(config_path, config, opts.out, opts.resume)?;
     let todo: Vec<usize> = (0..members.len())
         .filter(|&k| !is_complete(&members[k].dir(opts.out)))
         .collect();

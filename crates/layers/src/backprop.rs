@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::gns::Gns;
 use crate::mlp::{LAYER_NORM_EPSILON, Mlp};
-use crate::simd::{Simd, lane_sum, simd_dispatch};
+use crate::simd::{Simd, gemm_into, host_values, lane_sum, simd_dispatch};
 
 /// Rows per parallel task of the element-wise loops.
 const ROWS: usize = 256;
@@ -50,66 +50,7 @@ fn mm(
     acc: bool,
 ) {
     let threads = gemm::Parallelism::Rayon(rayon::current_num_threads());
-    mm_with(dst, a, at, b, bt, [m, k, n], acc, threads);
-}
-
-/// [`mm`] with the given parallelism.
-#[allow(clippy::too_many_arguments)]
-fn mm_with(
-    dst: &mut [f32],
-    a: &[f32],
-    at: bool,
-    b: &[f32],
-    bt: bool,
-    [m, k, n]: [usize; 3],
-    acc: bool,
-    parallelism: gemm::Parallelism,
-) {
-    assert!(
-        dst.len() >= m * n && a.len() >= m * k && b.len() >= k * n,
-        "mm: [{m}, {k}] x [{k}, {n}] does not fit slices of {}, {} and {}",
-        a.len(),
-        b.len(),
-        dst.len()
-    );
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        if !acc {
-            dst[..m * n].fill(0.0);
-        }
-        return;
-    }
-    // strides of op(a) [m, k] and op(b) [k, n]: (column, row)
-    let (a_cs, a_rs) = if at { (m as isize, 1) } else { (1, k as isize) };
-    let (b_cs, b_rs) = if bt { (k as isize, 1) } else { (1, n as isize) };
-    // SAFETY: the asserts keep every access inside the three slices (op(a) reads
-    // a[p * m + i] or a[i * k + p] for i < m, p < k; likewise b), and `dst` is a unique
-    // borrow aliasing neither input.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            acc,
-            a.as_ptr(),
-            a_cs,
-            a_rs,
-            b.as_ptr(),
-            b_cs,
-            b_rs,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            parallelism,
-        );
-    }
+    gemm_into(dst, a, at, b, bt, [m, k, n], acc, threads);
 }
 
 /// [`mm`] on the calling thread (inside a parallel block).
@@ -125,7 +66,7 @@ fn mm_local(
     n: usize,
     acc: bool,
 ) {
-    mm_with(dst, a, at, b, bt, [m, k, n], acc, gemm::Parallelism::None);
+    gemm_into(dst, a, at, b, bt, [m, k, n], acc, gemm::Parallelism::None);
 }
 
 /// `sum of f(a_k, b_k)` in 16 interleaved partial sums (see [`lane_sum`]).
@@ -193,11 +134,7 @@ fn add_column_sums(out: &mut [f32], x: &[f32]) {
 }
 
 fn values<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
-    p.val()
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("a float tensor converted to f32 reads back as f32")
+    host_values(p.val())
 }
 
 /// A Linear layer on the host, `W` `[d_in, d_out]` row-major.
@@ -227,8 +164,7 @@ impl Lin {
 /// A LayerNorm on the host.
 struct Ln {
     g: Vec<f32>,
-    b: Option<Vec<f32>>,
-    /// `b`, or zeros without one.
+    /// The offset, or zeros without one (then `b_id` is `None`).
     beta: Vec<f32>,
     g_id: ParamId,
     b_id: Option<ParamId>,
@@ -237,11 +173,9 @@ struct Ln {
 impl Ln {
     fn new(n: &LayerNorm) -> Self {
         let g = values(&n.gamma);
-        let b = n.beta.as_ref().map(values);
         Self {
-            beta: b.clone().unwrap_or_else(|| vec![0.0; g.len()]),
+            beta: n.beta.as_ref().map_or_else(|| vec![0.0; g.len()], values),
             g,
-            b,
             g_id: n.gamma.id,
             b_id: n.beta.as_ref().map(|b| b.id),
         }
@@ -328,7 +262,7 @@ impl HostMlp {
             norm: self.norm.as_ref().map(|n| {
                 (
                     vec![0.0; n.g.len()],
-                    n.b.as_ref().map(|b| vec![0.0; b.len()]),
+                    n.b_id.map(|_| vec![0.0; n.beta.len()]),
                 )
             }),
         }

@@ -31,7 +31,7 @@ use rayon::prelude::*;
 use crate::decoder::GnsOutput;
 use crate::gns::Gns;
 use crate::mlp::{LAYER_NORM_EPSILON, Mlp};
-use crate::simd::{Simd, lane_sum, simd_dispatch};
+use crate::simd::{Simd, gemm_into, host_values, lane_sum, simd_dispatch};
 
 /// Incoming edges a chunk aims at (a chunk has at least one node, so a node with more edges
 /// makes a larger chunk). At 512 edges and latent 128 a chunk's buffers take 256 KB each.
@@ -52,50 +52,16 @@ pub fn supports(device: &Device) -> bool {
 /// # Panics
 /// If a slice is shorter than its matrix.
 fn matmul_add(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, k: usize, n: usize) {
-    assert!(
-        dst.len() >= m * n && lhs.len() >= m * k && rhs.len() >= k * n,
-        "matmul_add: [{m}, {k}] x [{k}, {n}] does not fit slices of {}, {} and {}",
-        lhs.len(),
-        rhs.len(),
-        dst.len()
+    gemm_into(
+        dst,
+        lhs,
+        false,
+        rhs,
+        false,
+        [m, k, n],
+        true,
+        gemm::Parallelism::None,
     );
-    if m == 0 || n == 0 {
-        return;
-    }
-    // SAFETY: the asserts above keep every access of the three row-major matrices (column
-    // stride 1, row strides k and n) inside its slice, and `dst` is a unique borrow, so it
-    // aliases neither input.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            true,
-            lhs.as_ptr(),
-            1,
-            k as isize,
-            rhs.as_ptr(),
-            1,
-            n as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
-/// The values of a float tensor on the host.
-fn host_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("a float tensor converted to f32 reads back as f32")
 }
 
 /// Copies `bias` into each of the first `rows` rows of `dst`.

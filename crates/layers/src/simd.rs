@@ -1,5 +1,8 @@
-//! Runtime choice of the vector extension for the element-wise loops of the host paths
-//! ([`crate::fused`], [`crate::backprop`]).
+//! What the host paths (the fused inference path and the training backward pass) share:
+//! the runtime choice of the vector extension for their element-wise loops, lane sums,
+//! matrix products and host copies of tensors.
+
+use burn::tensor::Tensor;
 
 /// Vector extensions [`simd_dispatch`] compiles for (x86-64; elsewhere only `Baseline`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -78,4 +81,76 @@ pub(crate) fn lane_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
         }
     }
     acc.iter().sum::<f32>() + tail
+}
+
+/// `dst[m, n] (+)= op(a)[m, k] op(b)[k, n]` with `gemm` (burn-flex's kernels), row-major;
+/// `op(a) = a^T` when `at` (then `a` is stored `[k, m]`), likewise `bt`; `dst` is
+/// overwritten unless `acc`.
+///
+/// # Panics
+/// If a slice is shorter than its matrix.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_into(
+    dst: &mut [f32],
+    a: &[f32],
+    at: bool,
+    b: &[f32],
+    bt: bool,
+    [m, k, n]: [usize; 3],
+    acc: bool,
+    parallelism: gemm::Parallelism,
+) {
+    assert!(
+        dst.len() >= m * n && a.len() >= m * k && b.len() >= k * n,
+        "mm: [{m}, {k}] x [{k}, {n}] does not fit slices of {}, {} and {}",
+        a.len(),
+        b.len(),
+        dst.len()
+    );
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !acc {
+            dst[..m * n].fill(0.0);
+        }
+        return;
+    }
+    // strides of op(a) [m, k] and op(b) [k, n]: (column, row)
+    let (a_cs, a_rs) = if at { (m as isize, 1) } else { (1, k as isize) };
+    let (b_cs, b_rs) = if bt { (k as isize, 1) } else { (1, n as isize) };
+    // SAFETY: the asserts keep every access inside the three slices (op(a) reads
+    // a[p * m + i] or a[i * k + p] for i < m, p < k; likewise b), and `dst` is a unique
+    // borrow aliasing neither input.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            acc,
+            a.as_ptr(),
+            a_cs,
+            a_rs,
+            b.as_ptr(),
+            b_cs,
+            b_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        );
+    }
+}
+
+/// The values of a float tensor on the host.
+pub(crate) fn host_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("a float tensor converted to f32 reads back as f32")
 }

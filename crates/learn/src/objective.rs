@@ -70,9 +70,7 @@ pub trait Objective {
         batch: &GraphsTuple,
     ) -> Result<(f64, GradientsParams), LearnError> {
         let _ = host;
-        let loss = self.loss(model, batch);
-        let value = f64::from(loss.clone().into_scalar::<f32>());
-        Ok((value, GradientsParams::from_grads(loss.backward(), model)))
+        Ok(autodiff_gradients(self.loss(model, batch), model))
     }
 
     /// A validation measurement of `model` at `step`, on `device` (autodiff off), or
@@ -89,6 +87,12 @@ pub trait Objective {
         let _ = (model, step, device);
         Ok(None)
     }
+}
+
+/// The value of `loss` and the gradients of `model`'s parameters by Burn's autodiff.
+fn autodiff_gradients<M: Module>(loss: Tensor<1>, model: &M) -> (f64, GradientsParams) {
+    let value = f64::from(loss.clone().into_scalar::<f32>());
+    (value, GradientsParams::from_grads(loss.backward(), model))
 }
 
 /// The GNS objective: the normalised next-step acceleration of every real node, by MSE
@@ -235,9 +239,7 @@ impl Objective for NextAcceleration {
         g: &GraphsTuple,
     ) -> Result<(f64, GradientsParams), LearnError> {
         if !self.host_backward {
-            let loss = self.loss(model, g);
-            let value = f64::from(loss.clone().into_scalar::<f32>());
-            return Ok((value, GradientsParams::from_grads(loss.backward(), model)));
+            return Ok(autodiff_gradients(self.loss(model, g), model));
         }
         // the encoder and processor forward and backward on the host
         // (mrflow_layers::backprop), the decoder and the loss with Burn's autodiff

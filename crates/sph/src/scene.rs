@@ -160,7 +160,7 @@ fn default_transport_time_scale() -> f64 {
 
 /// Where the particles of a single-resolution scene start, instead of the lattice. Either
 /// way the scene's initial velocity field (and its pre-compression, see
-/// [`crate::particles::initial_velocity`]) is then set on the positions, unless a state
+/// `particles::initial_velocity`) is then set on the positions, unless a state
 /// file brings its own velocities.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
