@@ -171,7 +171,7 @@ fn error_plot(path: &Path, report: &RolloutReport) -> Result<()> {
     }
     series.push(Series {
         label: "constant velocity, mean".into(),
-        points: curve(&mean_curve(report, |w| &w.baseline_mse_per_step)),
+        points: curve(&mean_curve(report, |w| &w.constant_velocity_mse_per_step)),
         mark: Mark::Line,
         colour: Some(3),
     });

@@ -86,11 +86,11 @@ pub struct WindowReport {
     pub kinetic_energy: Vec<(usize, f64, f64)>,
     /// Constant-velocity extrapolation of the same window, MSE over the first 5 steps: a
     /// baseline any model must beat.
-    pub baseline_mse5: f64,
+    pub constant_velocity_mse5: f64,
     /// The same over the first 20 steps.
-    pub baseline_mse20: f64,
+    pub constant_velocity_mse20: f64,
     /// The baseline's position MSE per step, over the whole window.
-    pub baseline_mse_per_step: Vec<f64>,
+    pub constant_velocity_mse_per_step: Vec<f64>,
     /// Wall milliseconds per rollout step (graph build + forward + integration).
     pub ms_per_step: f64,
 }
@@ -155,9 +155,9 @@ pub struct RolloutReport {
     /// Over windows and sampled steps.
     pub sinkhorn: Spread,
     /// Constant velocity on the same windows.
-    pub baseline_mse5: Spread,
-    /// See `baseline_mse5`.
-    pub baseline_mse20: Spread,
+    pub constant_velocity_mse5: Spread,
+    /// See `constant_velocity_mse5`.
+    pub constant_velocity_mse20: Spread,
     /// Mean milliseconds per step.
     pub ms_per_step: f64,
 }
@@ -180,8 +180,8 @@ impl RolloutReport {
             mse_all: over(|w| w.mse_all),
             ekin_mse: over(|w| w.ekin_mse),
             sinkhorn: Spread::of(windows.iter().flat_map(|w| w.sinkhorn.iter().map(|s| s.1))),
-            baseline_mse5: over(|w| w.baseline_mse5),
-            baseline_mse20: over(|w| w.baseline_mse20),
+            constant_velocity_mse5: over(|w| w.constant_velocity_mse5),
+            constant_velocity_mse20: over(|w| w.constant_velocity_mse20),
             ms_per_step: mean(windows.iter().map(|w| w.ms_per_step)),
             windows,
         }
@@ -501,9 +501,9 @@ fn roll_one(
             .map(|(&s, (&p, &t))| (s, p, t))
             .collect(),
         mse_per_step: m.mse_per_step,
-        baseline_mse5: horizon(&b.mse_per_step, 5),
-        baseline_mse20: horizon(&b.mse_per_step, 20),
-        baseline_mse_per_step: b.mse_per_step,
+        constant_velocity_mse5: horizon(&b.mse_per_step, 5),
+        constant_velocity_mse20: horizon(&b.mse_per_step, 20),
+        constant_velocity_mse_per_step: b.mse_per_step,
         ms_per_step: ms,
     };
     let out = RolledOut {

@@ -120,7 +120,7 @@ fn main() -> Result<()> {
         spread(&report.mse_all),
         spread(&report.ekin_mse),
         spread(&report.sinkhorn),
-        spread(&report.baseline_mse20),
+        spread(&report.constant_velocity_mse20),
         report.ms_per_step
     );
     Ok(())
