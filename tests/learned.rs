@@ -138,7 +138,10 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
     let report = rollout.report;
     println!(
         "MSE5 {:.3e} MSE_all {:.3e} constant velocity {:.3e}, Sinkhorn {:.3e}",
-        report.mse5.mean, report.mse_all.mean, report.constant_velocity_mse20.mean, report.sinkhorn.mean
+        report.mse5.mean,
+        report.mse_all.mean,
+        report.constant_velocity_mse20.mean,
+        report.sinkhorn.mean
     );
     assert_eq!((report.n_windows, report.n_trajectories), (1, 1));
     // "a clear margin": at least 4x smaller position error than constant velocity
