@@ -84,6 +84,9 @@ pub struct WindowReport {
     /// `(step, predicted, true)` kinetic energy every `metrics_stride` steps (LagrangeBench's
     /// normalisation, see [`mrflow_metrics::kinetic_energy`]).
     pub kinetic_energy: Vec<(usize, f64, f64)>,
+    /// Predicted over true kinetic energy at the last sampled step, minus one (the
+    /// stability measure of a full-length rollout; NaN when the truth has no energy).
+    pub ekin_end_error: f64,
     /// Constant-velocity extrapolation of the same window, MSE over the first 5 steps: a
     /// baseline any model must beat.
     pub constant_velocity_mse5: f64,
@@ -154,6 +157,8 @@ pub struct RolloutReport {
     pub ekin_mse: Spread,
     /// Over windows and sampled steps.
     pub sinkhorn: Spread,
+    /// See `mse1`: the relative kinetic-energy error at each window's last sampled step.
+    pub ekin_end_error: Spread,
     /// Constant velocity on the same windows.
     pub constant_velocity_mse5: Spread,
     /// See `constant_velocity_mse5`.
@@ -180,6 +185,7 @@ impl RolloutReport {
             mse_all: over(|w| w.mse_all),
             ekin_mse: over(|w| w.ekin_mse),
             sinkhorn: Spread::of(windows.iter().flat_map(|w| w.sinkhorn.iter().map(|s| s.1))),
+            ekin_end_error: over(|w| w.ekin_end_error),
             constant_velocity_mse5: over(|w| w.constant_velocity_mse5),
             constant_velocity_mse20: over(|w| w.constant_velocity_mse20),
             ms_per_step: mean(windows.iter().map(|w| w.ms_per_step)),
@@ -478,6 +484,10 @@ fn roll_one(
     let m = measure(ds, &pred, truth, n, Some(opts.metrics_stride))?;
     let base = constant_velocity(history, n, dim, steps, sim.periodic_box());
     let b = measure(ds, &base, truth, n, None)?;
+    let ekin_end_error = match (m.ekin_pred.last(), m.ekin_true.last()) {
+        (Some(&p), Some(&t)) if t > 0.0 => p / t - 1.0,
+        _ => f64::NAN,
+    };
     let report = WindowReport {
         trajectory: w.trajectory,
         start: w.start,
@@ -500,6 +510,7 @@ fn roll_one(
             .zip(m.ekin_pred.iter().zip(&m.ekin_true))
             .map(|(&s, (&p, &t))| (s, p, t))
             .collect(),
+        ekin_end_error,
         mse_per_step: m.mse_per_step,
         constant_velocity_mse5: horizon(&b.mse_per_step, 5),
         constant_velocity_mse20: horizon(&b.mse_per_step, 20),

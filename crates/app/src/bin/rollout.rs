@@ -111,7 +111,8 @@ fn main() -> Result<()> {
     }
     println!(
         "{} split, {} windows of {} trajectories (mean, min-max): MSE5 {} MSE20 {} \
-         MSE_all {} Ekin MSE {} Sinkhorn {}; constant velocity MSE20 {}; {:.1} ms/step",
+         MSE_all {} Ekin MSE {} Sinkhorn {}; kinetic energy at the end {} relative to \
+         the truth; constant velocity MSE20 {}; {:.1} ms/step",
         split.as_str(),
         report.n_windows,
         report.n_trajectories,
@@ -120,6 +121,7 @@ fn main() -> Result<()> {
         spread(&report.mse_all),
         spread(&report.ekin_mse),
         spread(&report.sinkhorn),
+        spread(&report.ekin_end_error),
         spread(&report.constant_velocity_mse20),
         report.ms_per_step
     );
