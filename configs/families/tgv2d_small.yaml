@@ -3,7 +3,7 @@
 # working session can generate and train on: 18 trajectories, split 10/2/6 by trajectory
 # (seeds 0..9 train, 10..11 valid, 12..17 test), about 48 minutes on 2 cores instead of
 # the full family's 3.6 hours.
-#   family configs/families/tgv2d_small.yaml --out data/tgv2d_small --jobs 2
+#   family configs/families/tgv2d_small.yaml --out data/tgv2d_small
 # The learned results in the README (results/learning/tgv2d_test.json) were trained and
 # measured on it: all 24 windows of its 6 test trajectories, LagrangeBench's 50 being out
 # of reach of a session that must also generate them.
