@@ -78,13 +78,19 @@ fn every_family_config_loads_with_its_member_scenes() {
             let c = mrflow_app::family::FamilyConfig::load(&path, &[])
                 .unwrap_or_else(|e| panic!("{e:#}"));
             let members = c.members();
-            assert_eq!(members.len(), 200, "{}", path.display());
-            for m in [&members[0], &members[199]] {
+            // LagrangeBench's 100/50/50, except the session-sized TGV family (10/2/6)
+            let want = if path.ends_with("tgv2d_small.yaml") {
+                18
+            } else {
+                200
+            };
+            assert_eq!(members.len(), want, "{}", path.display());
+            for m in [&members[0], &members[want - 1]] {
                 mrflow_sph::Scene::load(&dir.join(&c.scene), &m.overrides)
                     .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
             }
             n += 1;
         }
     }
-    assert!(n >= 2, "found {n} family configs");
+    assert!(n >= 3, "found {n} family configs");
 }
