@@ -79,8 +79,11 @@ fn every_family_config_loads_with_its_member_scenes() {
                 .unwrap_or_else(|e| panic!("{e:#}"));
             let members = c.members();
             // LagrangeBench's 100/50/50, except the session-sized TGV family (10/2/6)
+            // and the ablations' half-resolution one (10/2/4)
             let want = if path.ends_with("tgv2d_small.yaml") {
                 18
+            } else if path.ends_with("tgv2d_ablation.yaml") {
+                16
             } else {
                 200
             };

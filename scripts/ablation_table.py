@@ -1,0 +1,89 @@
+#!/usr/bin/env python3
+"""The table of the training recipe's ablations (issue 11, point 3) from the result files
+scripts/ablations.sh writes (results/learning/ablations/NAME_{train,test,full}.json):
+per variant the change, the training budget, the test windows' MSE5/MSE20 against
+constant velocity, and the full-length rollouts' kinetic energy against the truth's.
+Markdown on stdout; --json FILE also writes the table with the files it was read from."""
+import argparse
+import glob
+import json
+import os
+import sys
+
+ORDER = ["base", "no_pushforward", "no_warmup", "noise_1e-4", "noise_1e-3", "clip_1", "batch_2"]
+
+
+def load(path):
+    with open(path) as f:
+        return json.load(f)
+
+
+def energy_ratio_at(windows, step):
+    """Predicted over true kinetic energy at `step` of each full-length rollout."""
+    out = []
+    for w in windows:
+        for s, pred, true in w["kinetic_energy"]:
+            if s == step:
+                out.append(pred / true)
+    return out
+
+
+def row(name, d):
+    tr = load(f"{d}/{name}_train.json")
+    te = load(f"{d}/{name}_test.json")["data"]
+    fu = load(f"{d}/{name}_full.json")["data"]
+    last = max(s for s, _, _ in fu["windows"][0]["kinetic_energy"])
+    ratios = energy_ratio_at(fu["windows"], last)
+    sets = tr["command"].split("--set ")[1:]
+    return {
+        "name": name,
+        "set": [s.split()[0] for s in sets],
+        "steps": tr["data"]["state"]["step"],
+        "wall_s": tr["data"]["state"]["wall_s"],
+        "windows": te["n_windows"],
+        "mse5": te["mse5"]["mean"],
+        "mse20": te["mse20"]["mean"],
+        "mse20_max": te["mse20"]["max"],
+        "constant_velocity_mse20": te["constant_velocity_mse20"]["mean"],
+        "full_mse_all": fu["mse_all"]["mean"],
+        "full_ekin_step": last,
+        "full_ekin_ratio_mean": sum(ratios) / len(ratios),
+        "full_ekin_ratio_range": [min(ratios), max(ratios)],
+        "commit": load(f"{d}/{name}_test.json")["commit"],
+    }
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--dir", default="results/learning/ablations")
+    p.add_argument("--json", help="also write the table to this file")
+    a = p.parse_args()
+    names = [n for n in ORDER if os.path.exists(f"{a.dir}/{n}_full.json")]
+    names += sorted(
+        os.path.basename(f)[: -len("_full.json")]
+        for f in glob.glob(f"{a.dir}/*_full.json")
+        if os.path.basename(f)[: -len("_full.json")] not in ORDER
+    )
+    if not names:
+        sys.exit(f"{a.dir}: no ablation result (NAME_full.json); run scripts/ablations.sh")
+    rows = [row(n, a.dir) for n in names]
+    print("| variant | change | steps | train min | MSE5 | MSE20 (max) | MSE20 / const. vel. | "
+          "full-length MSE_all | E_kin / truth at the end (range) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        change = ", ".join(r["set"]) or "(the shipped recipe)"
+        lo, hi = r["full_ekin_ratio_range"]
+        print(f"| {r['name']} | {change} | {r['steps']} | {r['wall_s'] / 60:.1f} | "
+              f"{r['mse5']:.2e} | {r['mse20']:.2e} ({r['mse20_max']:.2e}) | "
+              f"{r['mse20'] / r['constant_velocity_mse20']:.4f} | {r['full_mse_all']:.2e} | "
+              f"{r['full_ekin_ratio_mean']:.2f} ({lo:.2f}-{hi:.2f}) at step {r['full_ekin_step']} |")
+    if a.json:
+        tmp = a.json + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump({"command": " ".join(["python3"] + sys.argv), "source": a.dir,
+                       "rows": rows}, f, indent=1)
+        os.replace(tmp, a.json)
+
+
+if __name__ == "__main__":
+    main()

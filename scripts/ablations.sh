@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# scripts/ablations.sh [NAME...]: the training recipe's ablations (issue 11, point 3).
+# Each trains configs/train/gns_tgv2d_ablation.yaml with one key changed, then rolls the
+# run out on the test split of data/tgv2d_ablation twice: all 20-step windows
+# (LagrangeBench's protocol) and the full length from the first frames (stability).
+# Result files: results/learning/ablations/NAME_{train,test,full}.json; the table of the
+# note and of docs/experiments.md: python3 scripts/ablation_table.py.
+# Binaries: $BIN (default target/ci); runs under runs/ablations/NAME. Resumes: a variant
+# whose full-length result exists is skipped.
+set -euo pipefail
+BIN=${BIN:-target/ci}
+CONFIG=configs/train/gns_tgv2d_ablation.yaml
+OUT=results/learning/ablations
+declare -A SETS=(
+  [base]=""
+  [no_pushforward]="data.pushforward=null"
+  [no_warmup]="optimizer.warmup_steps=0"
+  [noise_1e-4]="data.noise_std=1.0e-4"
+  [noise_1e-3]="data.noise_std=1.0e-3"
+  [clip_1]="optimizer.grad_clip_norm=1.0"
+  [batch_2]="data.batch_size=2"
+)
+ORDER=(base no_pushforward no_warmup noise_1e-4 noise_1e-3 clip_1 batch_2)
+names=("$@")
+[ ${#names[@]} -eq 0 ] && names=("${ORDER[@]}")
+mkdir -p "$OUT" runs/ablations
+for name in "${names[@]}"; do
+  [ -v "SETS[$name]" ] || { echo "unknown ablation '$name' (known: ${ORDER[*]})" >&2; exit 2; }
+  [ -f "$OUT/${name}_full.json" ] && { echo "$name: done"; continue; }
+  run=runs/ablations/$name
+  sets=()
+  for kv in ${SETS[$name]}; do sets+=(--set "$kv"); done
+  echo "$name: training ($(date -u +%H:%M:%S))"
+  if [ -f "$run/config.yaml" ]; then
+    "$BIN/train" --out "$run" --resume --quiet --results "$OUT/${name}_train.json"
+  else
+    "$BIN/train" "$CONFIG" --out "$run" "${sets[@]}" --quiet --results "$OUT/${name}_train.json"
+  fi
+  echo "$name: rolling out ($(date -u +%H:%M:%S))"
+  "$BIN/rollout" "$run" --split test --steps 20 --metrics-stride 5 --quiet \
+    --out "$run/test_windows" --results "$OUT/${name}_test.json"
+  "$BIN/rollout" "$run" --split test --metrics-stride 5 --quiet \
+    --out "$run/test_full" --results "$OUT/${name}_full.json"
+done
