@@ -680,6 +680,45 @@ mod tests {
         assert!(t.cost > 0.0 && t.cost <= t.regularised, "{t:?}");
     }
 
+    /// Iterations and time at LagrangeBench's TGV-2D size (2,500 particles, unit periodic
+    /// box) for predictions at the errors of a 20-step window; run with
+    /// `cargo test --profile ci -p mrflow-metrics sinkhorn_timing_tgv2d -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "timing, run by hand"]
+    fn sinkhorn_timing_tgv2d() {
+        let bx = unit_periodic(2);
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let dx = 0.02f32;
+        let mut target = Vec::new();
+        for j in 0..50 {
+            for i in 0..50 {
+                target.push((i as f32 + 0.5) * dx + 0.5 * dx * (rng.random::<f32>() - 0.5));
+                target.push((j as f32 + 0.5) * dx + 0.5 * dx * (rng.random::<f32>() - 0.5));
+            }
+        }
+        for err in [1e-4f32, 1e-3, 1e-2] {
+            let pred: Vec<f32> = target
+                .iter()
+                .map(|&p| p + 2.0 * err * (rng.random::<f32>() - 0.5))
+                .collect();
+            let t0 = std::time::Instant::now();
+            let s = sinkhorn_divergence(&pred, &target, &bx, &SinkhornOptions::default())
+                .expect("sinkhorn");
+            let secs = t0.elapsed().as_secs_f64();
+            let exact = sinkhorn_divergence(
+                &pred,
+                &target,
+                &bx,
+                &tight(Epsilon::RelativeToMeanCost(OTT_DEFAULT_RELATIVE_EPSILON)),
+            )
+            .expect("sinkhorn");
+            println!(
+                "N 2500 2D, error {err:e}: {secs:.3} s, divergence {:.6e} (tolerance 1e-7: {:.6e}), iterations {:?} ({:?}), converged {}",
+                s.divergence, exact.divergence, s.iterations, exact.iterations, s.converged
+            );
+        }
+    }
+
     /// Timing at LagrangeBench's RPF-2D size (3,200 particles); run with
     /// `cargo test --profile ci --workspace --all-features sinkhorn_timing -- --ignored --nocapture`.
     #[test]
