@@ -130,6 +130,7 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
             device: &device,
             weights: None,
             engine: Engine::Auto,
+            shifting: None,
         },
         &mut |_, _, _, _| (),
     )

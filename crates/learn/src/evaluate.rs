@@ -26,6 +26,7 @@ use serde::Serialize;
 use crate::config::load_dataset;
 use crate::error::LearnError;
 use crate::run::RunDir;
+use crate::shifting::ParticleShifting;
 use crate::simulator::{Engine, LearnedSimulator};
 
 /// Options of [`rollout_run`].
@@ -54,6 +55,8 @@ pub struct RolloutOptions<'a> {
     /// [`LAGRANGEBENCH_INFER_METRICS_STRIDE`](mrflow_metrics::LAGRANGEBENCH_INFER_METRICS_STRIDE); a
     /// Sinkhorn divergence takes about 0.3 s at 3,200 particles on 2 cores).
     pub metrics_stride: usize,
+    /// Particle shifting after each step (`None`: the network's positions as they are).
+    pub shifting: Option<ParticleShifting>,
 }
 
 /// Metrics of one rolled-out window.
@@ -165,11 +168,18 @@ pub struct RolloutReport {
     pub constant_velocity_mse20: Spread,
     /// Mean milliseconds per step.
     pub ms_per_step: f64,
+    /// The particle shifting the rollouts applied, if any.
+    pub shifting: Option<ParticleShifting>,
 }
 
 impl RolloutReport {
     /// The report of `windows` rolled out on `split`.
-    pub fn of(split: SplitName, input_frames: usize, windows: Vec<WindowReport>) -> Self {
+    pub fn of(
+        split: SplitName,
+        input_frames: usize,
+        windows: Vec<WindowReport>,
+        shifting: Option<ParticleShifting>,
+    ) -> Self {
         let over = |f: fn(&WindowReport) -> f64| Spread::of(windows.iter().map(f));
         let mut trajectories: Vec<usize> = windows.iter().map(|w| w.trajectory).collect();
         trajectories.dedup();
@@ -189,6 +199,7 @@ impl RolloutReport {
             constant_velocity_mse5: over(|w| w.constant_velocity_mse5),
             constant_velocity_mse20: over(|w| w.constant_velocity_mse20),
             ms_per_step: mean(windows.iter().map(|w| w.ms_per_step)),
+            shifting,
             windows,
         }
     }
@@ -345,6 +356,10 @@ pub fn rollout_run(
     opts.engine.fused_on(opts.device)?;
     let mut sim = LearnedSimulator::load(opts.run, &weights, opts.device)?;
     sim.engine = opts.engine;
+    if let Some(s) = &opts.shifting {
+        s.check()?;
+    }
+    sim.shifting = opts.shifting;
     let ds = load_dataset(&cfg.data.source, cfg.data.input_frames)?;
     let t = sim.input_frames();
     let plan = plan_windows(&ds, opts, t)?;
@@ -369,7 +384,7 @@ pub fn rollout_run(
             rolled.push(out);
         }
     }
-    let report = RolloutReport::of(opts.split, t, reports);
+    let report = RolloutReport::of(opts.split, t, reports, opts.shifting);
     write_outputs(opts, &ds, &rolled, &report, t)?;
     Ok(Rollout {
         report,

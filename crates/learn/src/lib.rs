@@ -26,6 +26,8 @@ pub mod evaluate;
 pub mod objective;
 /// The run directory.
 pub mod run;
+/// Particle shifting after each learned step.
+pub mod shifting;
 /// The learned simulator and its rollout step.
 pub mod simulator;
 /// `model.json`.
@@ -43,6 +45,7 @@ pub use evaluate::{
 };
 pub use objective::{NextAcceleration, Objective};
 pub use run::{MetricLine, RunDir};
+pub use shifting::ParticleShifting;
 pub use simulator::{Engine, LearnedSimulator, parameter_values};
 pub use spec::ModelSpec;
 pub use train::{Monitor, Silent, TrainOptions, TrainSummary, fit, train_gns};

@@ -19,6 +19,7 @@ use mrflow_layers::{FusedGns, Gns, GnsConfig, GnsOutput, fused};
 
 use crate::error::LearnError;
 use crate::run::RunDir;
+use crate::shifting::ParticleShifting;
 use crate::spec::ModelSpec;
 
 /// How a rollout evaluates the network.
@@ -63,6 +64,8 @@ pub struct LearnedSimulator {
     pub model: Gns,
     /// How rollouts evaluate the network (default: [`Engine::Auto`]).
     pub engine: Engine,
+    /// Particle shifting after each rollout step (default: none; [`crate::shifting`]).
+    pub shifting: Option<ParticleShifting>,
     bx: PeriodicBox,
 }
 
@@ -87,6 +90,7 @@ impl LearnedSimulator {
             spec,
             model,
             engine: Engine::default(),
+            shifting: None,
             bx,
         })
     }
@@ -207,7 +211,10 @@ impl LearnedSimulator {
                     Err(e) => return Err(e.into()),
                 }
             };
-            let next = self.integrate(&model, fused.as_ref(), &host, device, step)?;
+            let mut next = self.integrate(&model, fused.as_ref(), &host, device, step)?;
+            if let Some(s) = &self.shifting {
+                s.apply(&mut next, particle_type, self.spec.meta.dx, &self.bx)?;
+            }
             window.drain(..n * dim);
             window.extend_from_slice(&next);
             out.extend_from_slice(&next);

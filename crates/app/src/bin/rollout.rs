@@ -9,7 +9,7 @@ use mrflow_app::device::{DeviceArg, EngineArg};
 use mrflow_app::learned::rollout_pictures;
 use mrflow_app::simulate::styled_bar;
 use mrflow_data::SplitName;
-use mrflow_learn::{Engine, RolloutOptions, Spread, rollout_run};
+use mrflow_learn::{Engine, ParticleShifting, RolloutOptions, Spread, rollout_run};
 
 /// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
 #[global_allocator]
@@ -61,6 +61,17 @@ struct Args {
     /// on flex.
     #[arg(long, value_enum, default_value = "auto")]
     engine: EngineArg,
+    /// Particle shifting after each step, of this strength A (δx = −A dx² ∇C, Lind et al.
+    /// 2012; a correction of particle clustering, see `mrflow_learn::shifting`; default:
+    /// none)
+    #[arg(long)]
+    shift_strength: Option<f64>,
+    /// Shifting iterations per step (with --shift-strength)
+    #[arg(long, default_value_t = 1)]
+    shift_iterations: usize,
+    /// Largest shift of one iteration in units of dx (with --shift-strength)
+    #[arg(long, default_value_t = 0.1)]
+    shift_max: f64,
     /// No pictures and no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -91,6 +102,11 @@ fn main() -> Result<()> {
         device: &device,
         weights: args.weights,
         engine,
+        shifting: args.shift_strength.map(|strength| ParticleShifting {
+            strength,
+            iterations: args.shift_iterations,
+            max_shift: args.shift_max,
+        }),
     };
     let mut bar = styled_bar(false, 0, "windows");
     let rollout = rollout_run(&opts, &mut |window, windows, step, steps| {

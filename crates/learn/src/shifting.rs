@@ -1,0 +1,299 @@
+//! Particle shifting after each learned step: a correction of particle clustering.
+//!
+//! A GNS rolled out for long on TGV 2D bunches its particles (the median nearest-neighbour
+//! distance of our GNS-5-64 falls from 0.88 dx to 0.29 dx in 119 steps while the truth's
+//! stays at 0.9 dx: `results/learning/tgv2d_test_full_clustering.json`), as Toshev et al.
+//! (2024, *Neural SPH*) found for LagrangeBench's models, which they correct with SPH
+//! relaxation steps between predictions. This is the same idea in its simplest standard
+//! form, the Fickian shift of Lind et al. (2012, *J. Comput. Phys.* 231, 1499): each fluid
+//! particle moves down the gradient of the particle concentration `C_i = Σ_j V W(r_ij)`,
+//!
+//! `δx_i = −A dx² ∇C_i = −A dx² V Σ_j ∇_i W(x_i − x_j)`,
+//!
+//! with the Wendland C2 kernel (smoothing length `h = 1.3 dx`, support `2h`), `V = dx^dim`,
+//! `A` the strength, and each shift capped at `max_shift · dx`. The sum is antisymmetric in
+//! each pair, so an uncapped shift of an all-fluid set leaves its centroid in place, and a
+//! regular lattice is a fixed point. Non-fluid particles (type ≠ [`FLUID_TYPE`]) push but do
+//! not move. Shifted positions enter the next step's velocity history, as the transport
+//! velocity of the training data (the truth's particles do not follow the fluid velocity
+//! either).
+
+use mrflow_graphs::{PeriodicBox, Radius, SearchMethod, search};
+use serde::{Deserialize, Serialize};
+
+use crate::error::LearnError;
+
+/// LagrangeBench's particle tag of fluid particles.
+pub const FLUID_TYPE: i32 = 0;
+/// Smoothing length of the shifting kernel in units of `dx`.
+pub const SMOOTHING_PER_DX: f64 = 1.3;
+
+/// Shifting settings: strength `A`, iterations per step, and the cap per iteration.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParticleShifting {
+    /// `A` of `δx = −A dx² ∇C` (dimensionless; Lind et al. use values of order 0.01-1 per
+    /// solver step).
+    pub strength: f64,
+    /// Shifts applied after each predicted step.
+    pub iterations: usize,
+    /// Largest shift of one iteration, in units of `dx`.
+    pub max_shift: f64,
+}
+
+impl ParticleShifting {
+    /// Shifting of strength `strength`, one iteration per step, capped at 0.1 dx.
+    pub fn new(strength: f64) -> Self {
+        Self {
+            strength,
+            iterations: 1,
+            max_shift: 0.1,
+        }
+    }
+
+    /// Errors on a setting out of range, naming it.
+    ///
+    /// # Errors
+    /// A negative or non-finite strength or cap, or zero iterations.
+    pub fn check(&self) -> Result<(), LearnError> {
+        let bad = |what: &str, v: f64| {
+            Err(LearnError::Request(format!(
+                "particle shifting: {what} {v} is not a finite number >= 0"
+            )))
+        };
+        if !(self.strength.is_finite() && self.strength >= 0.0) {
+            return bad("strength", self.strength);
+        }
+        if !(self.max_shift.is_finite() && self.max_shift >= 0.0) {
+            return bad("max_shift", self.max_shift);
+        }
+        if self.iterations == 0 {
+            return Err(LearnError::Request(
+                "particle shifting: iterations is 0".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Shifts `positions` (`[n, dim]`, wrapped into `bx` on return) in place; returns the
+    /// largest shift of the last iteration in units of `dx`.
+    ///
+    /// # Errors
+    /// Settings out of range, positions that do not fit `particle_type` and `bx`, or a
+    /// failed neighbour search.
+    pub fn apply(
+        &self,
+        positions: &mut [f32],
+        particle_type: &[i32],
+        dx: f64,
+        bx: &PeriodicBox,
+    ) -> Result<f64, LearnError> {
+        self.check()?;
+        let dim = bx.dim();
+        let n = particle_type.len();
+        if positions.len() != n * dim || !(dx.is_finite() && dx > 0.0) {
+            return Err(LearnError::Request(format!(
+                "particle shifting: {} coordinates for {n} particles in {dim}D, dx {dx}",
+                positions.len()
+            )));
+        }
+        let h = SMOOTHING_PER_DX * dx;
+        // `∇_i W = −5 α / h² (1 − q/2)³ (x_i − x_j)` for `q = r/h < 2` (Wendland C2)
+        let alpha = match dim {
+            2 => 7.0 / (4.0 * std::f64::consts::PI * h * h),
+            _ => 21.0 / (16.0 * std::f64::consts::PI * h * h * h),
+        };
+        let coeff = self.strength * dx * dx * dx.powi(dim as i32) * 5.0 * alpha / (h * h);
+        let cap = self.max_shift * dx;
+        let mut x: Vec<f64> = positions.iter().map(|&p| f64::from(p)).collect();
+        let mut largest = 0.0f64;
+        let (mut d, mut shift) = (vec![0.0; dim], vec![0.0; n * dim]);
+        for _ in 0..self.iterations {
+            let list = search(
+                &x,
+                Radius::Uniform(2.0 * h),
+                bx,
+                SearchMethod::CellList,
+                false,
+            )
+            .map_err(|e| LearnError::Request(format!("particle shifting: {e}")))?;
+            shift.fill(0.0);
+            largest = 0.0;
+            for i in (0..n).filter(|&i| particle_type[i] == FLUID_TYPE) {
+                let s = &mut shift[i * dim..(i + 1) * dim];
+                for &j in list.senders_of(i) {
+                    let j = j as usize;
+                    bx.displacement(
+                        &x[i * dim..(i + 1) * dim],
+                        &x[j * dim..(j + 1) * dim],
+                        &mut d,
+                    );
+                    let q = d.iter().map(|c| c * c).sum::<f64>().sqrt() / h;
+                    let w = coeff * (1.0 - 0.5 * q).max(0.0).powi(3);
+                    for (sa, da) in s.iter_mut().zip(&d) {
+                        *sa += w * da;
+                    }
+                }
+                let len = s.iter().map(|c| c * c).sum::<f64>().sqrt();
+                if len > cap {
+                    s.iter_mut().for_each(|c| *c *= cap / len);
+                }
+                largest = largest.max(len.min(cap) / dx);
+            }
+            for (i, (xi, si)) in x.chunks_mut(dim).zip(shift.chunks(dim)).enumerate() {
+                if particle_type[i] == FLUID_TYPE {
+                    xi.iter_mut().zip(si).for_each(|(c, s)| *c += s);
+                    bx.wrap(xi);
+                }
+            }
+        }
+        for (p, c) in positions.iter_mut().zip(&x) {
+            *p = *c as f32;
+        }
+        Ok(largest)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn unit_box() -> PeriodicBox {
+        PeriodicBox::new(vec![0.0, 0.0], vec![1.0, 1.0], vec![true, true]).expect("box")
+    }
+
+    fn lattice(side: usize) -> Vec<f32> {
+        let dx = 1.0 / side as f32;
+        (0..side * side)
+            .flat_map(|p| {
+                [
+                    ((p % side) as f32 + 0.5) * dx,
+                    ((p / side) as f32 + 0.5) * dx,
+                ]
+            })
+            .collect()
+    }
+
+    /// Median over particles of the nearest-neighbour distance (brute force, minimum image).
+    fn median_nn(x: &[f32], bx: &PeriodicBox) -> f64 {
+        let n = x.len() / 2;
+        let p = |i: usize| [f64::from(x[2 * i]), f64::from(x[2 * i + 1])];
+        let mut nn: Vec<f64> = (0..n)
+            .map(|i| {
+                (0..n)
+                    .filter(|&j| j != i)
+                    .map(|j| bx.distance_squared(&p(i), &p(j)).sqrt())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        nn.sort_by(f64::total_cmp);
+        nn[n / 2]
+    }
+
+    #[test]
+    fn a_lattice_is_a_fixed_point() {
+        let bx = unit_box();
+        let mut x = lattice(20);
+        let before = x.clone();
+        let s = ParticleShifting {
+            strength: 1.0,
+            iterations: 3,
+            max_shift: 0.5,
+        };
+        let largest = s.apply(&mut x, &[0; 400], 0.05, &bx).expect("shift");
+        let moved = x
+            .iter()
+            .zip(&before)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        // f32 lattice sites are exact to ~1e-7 dx; one particle displaced by 0.1 dx is
+        // shifted by 1000x more
+        assert!(
+            largest < 1e-5 && moved < 1e-6,
+            "largest {largest}, moved {moved}"
+        );
+        x[42] += 0.005;
+        let largest = s.apply(&mut x, &[0; 400], 0.05, &bx).expect("shift");
+        assert!(largest > 1e-2, "largest {largest}");
+    }
+
+    #[test]
+    fn shifting_keeps_the_centroid_and_spreads_a_cluster() {
+        // A lattice with every particle displaced by up to 0.4 dx: uncapped shifts are
+        // pairwise antisymmetric (the displacements sum to zero to rounding), and they push
+        // the closest pairs apart (the median nearest-neighbour distance grows).
+        let bx = unit_box();
+        let dx = 0.05;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut x: Vec<f32> = lattice(20)
+            .into_iter()
+            .map(|c| c + 0.4 * dx as f32 * (2.0 * rng.random::<f32>() - 1.0))
+            .collect();
+        let before = x.clone();
+        let nn_before = median_nn(&x, &bx);
+        let s = ParticleShifting {
+            strength: 0.1,
+            iterations: 5,
+            max_shift: 10.0,
+        };
+        s.apply(&mut x, &[0; 400], dx, &bx).expect("shift");
+        let mut sum = [0.0f64; 2];
+        let mut rms = 0.0f64;
+        for (k, (a, b)) in x.iter().zip(&before).enumerate() {
+            let d = f64::from(*a) - f64::from(*b);
+            let d = d - d.round(); // unwrap the periodic seam
+            sum[k % 2] += d;
+            rms += d * d;
+        }
+        let rms = (rms / 400.0).sqrt();
+        assert!(rms > 0.02 * dx, "the shift did nothing: rms {rms}");
+        for s in sum {
+            assert!(
+                s.abs() < 1e-5 * 400.0 * rms,
+                "centroid moved: {sum:?}, rms {rms}"
+            );
+        }
+        let nn_after = median_nn(&x, &bx);
+        assert!(nn_after > 1.05 * nn_before, "{nn_before} -> {nn_after}");
+    }
+
+    #[test]
+    fn a_pair_across_the_seam_is_pushed_apart_symmetrically() {
+        let bx = unit_box();
+        let dx = 0.05;
+        let mut x = vec![0.99f32, 0.5, 0.01, 0.5];
+        let s = ParticleShifting::new(0.2);
+        let largest = s.apply(&mut x, &[0, 0], dx, &bx).expect("shift");
+        // the left one moves left (down from 0.99), the right one right (up from 0.01)
+        let (dl, dr) = (f64::from(x[0]) - 0.99, f64::from(x[2]) - 0.01);
+        assert!(dl < 0.0 && dr > 0.0, "{x:?}");
+        assert!((dl + dr).abs() < 1e-6, "{dl} {dr}");
+        assert!((largest * dx - dr).abs() < 1e-6, "{largest} {dr}");
+        assert_eq!((x[1], x[3]), (0.5, 0.5));
+    }
+
+    #[test]
+    fn the_cap_and_non_fluid_particles_hold() {
+        let bx = unit_box();
+        let dx = 0.05;
+        let mut x = vec![0.5f32, 0.5, 0.505, 0.5];
+        let s = ParticleShifting {
+            strength: 100.0,
+            iterations: 1,
+            max_shift: 0.1,
+        };
+        s.apply(&mut x, &[0, 1], dx, &bx).expect("shift");
+        // the wall particle (type 1) stays; the fluid one moves away by the cap, 0.1 dx
+        assert_eq!((x[2], x[3]), (0.505, 0.5));
+        assert!((f64::from(x[0]) - (0.5 - 0.1 * dx)).abs() < 1e-6, "{x:?}");
+        let bad = ParticleShifting {
+            strength: f64::NAN,
+            ..s
+        };
+        let e = bad.apply(&mut x, &[0, 1], dx, &bx).unwrap_err().to_string();
+        assert!(e.contains("strength"), "{e}");
+        let e = s.apply(&mut x, &[0], dx, &bx).unwrap_err().to_string();
+        assert!(e.contains("4 coordinates for 1 particles"), "{e}");
+    }
+}
