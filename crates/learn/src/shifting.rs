@@ -13,10 +13,10 @@
 //! with the Wendland C2 kernel (smoothing length `h = 1.3 dx`, support `2h`), `V = dx^dim`,
 //! `A` the strength, and each shift capped at `max_shift · dx`. The sum is antisymmetric in
 //! each pair, so an uncapped shift of an all-fluid set leaves its centroid in place, and a
-//! regular lattice is a fixed point. Non-fluid particles (type ≠ [`FLUID_TYPE`]) push but do
-//! not move. Shifted positions enter the next step's velocity history, as the transport
-//! velocity of the training data (the truth's particles do not follow the fluid velocity
-//! either).
+//! regular lattice is a fixed point. Non-fluid particles (type ≠
+//! [`FLUID_TYPE`](crate::shifting::FLUID_TYPE)) push but do not move. Shifted positions
+//! enter the next step's velocity history, as the transport velocity does in the training
+//! data (the truth's particles do not follow the fluid velocity either).
 
 use mrflow_graphs::{PeriodicBox, Radius, SearchMethod, search};
 use serde::{Deserialize, Serialize};
