@@ -10,6 +10,8 @@ import json
 import os
 import sys
 
+from provenance import write_results
+
 ORDER = ["base", "no_pushforward", "no_warmup", "noise_1e-4", "noise_1e-3", "clip_1", "batch_2"]
 
 
@@ -30,7 +32,8 @@ def energy_ratio_at(windows, step):
 
 def row(name, d):
     tr = load(f"{d}/{name}_train.json")
-    te = load(f"{d}/{name}_test.json")["data"]
+    test = load(f"{d}/{name}_test.json")
+    te = test["data"]
     fu = load(f"{d}/{name}_full.json")["data"]
     last = max(s for s, _, _ in fu["windows"][0]["kinetic_energy"])
     ratios = energy_ratio_at(fu["windows"], last)
@@ -49,7 +52,7 @@ def row(name, d):
         "full_ekin_step": last,
         "full_ekin_ratio_mean": sum(ratios) / len(ratios),
         "full_ekin_ratio_range": [min(ratios), max(ratios)],
-        "commit": load(f"{d}/{name}_test.json")["commit"],
+        "commit": test["commit"],
     }
 
 
@@ -78,12 +81,7 @@ def main():
               f"{r['mse20'] / r['constant_velocity_mse20']:.4f} | {r['full_mse_all']:.2e} | "
               f"{r['full_ekin_ratio_mean']:.2f} ({lo:.2f}-{hi:.2f}) at step {r['full_ekin_step']} |")
     if a.json:
-        tmp = a.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump({"command": " ".join(["python3"] + sys.argv), "source": a.dir,
-                       "rows": rows}, f, indent=1)
-        os.replace(tmp, a.json)
-
+        write_results(a.json, {"source": a.dir, "rows": rows})
 
 if __name__ == "__main__":
     main()

@@ -680,6 +680,24 @@ mod tests {
         assert!(t.cost > 0.0 && t.cost <= t.regularised, "{t:?}");
     }
 
+    /// The cell centres of a `counts[0] × counts[1]` lattice of spacing `dx`, each
+    /// coordinate jittered uniformly by up to `±jitter · dx / 2` (the timing tests' targets).
+    fn jittered_lattice(
+        counts: [usize; 2],
+        dx: f32,
+        jitter: f32,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<f32> {
+        let mut out = Vec::with_capacity(2 * counts[0] * counts[1]);
+        for j in 0..counts[1] {
+            for i in 0..counts[0] {
+                out.push((i as f32 + 0.5) * dx + jitter * dx * (rng.random::<f32>() - 0.5));
+                out.push((j as f32 + 0.5) * dx + jitter * dx * (rng.random::<f32>() - 0.5));
+            }
+        }
+        out
+    }
+
     /// Iterations and time at LagrangeBench's TGV-2D size (2,500 particles, unit periodic
     /// box) for predictions at the errors of a 20-step window; run with
     /// `cargo test --profile ci -p mrflow-metrics sinkhorn_timing_tgv2d -- --ignored --nocapture`.
@@ -688,14 +706,7 @@ mod tests {
     fn sinkhorn_timing_tgv2d() {
         let bx = unit_periodic(2);
         let mut rng = ChaCha8Rng::seed_from_u64(15);
-        let dx = 0.02f32;
-        let mut target = Vec::new();
-        for j in 0..50 {
-            for i in 0..50 {
-                target.push((i as f32 + 0.5) * dx + 0.5 * dx * (rng.random::<f32>() - 0.5));
-                target.push((j as f32 + 0.5) * dx + 0.5 * dx * (rng.random::<f32>() - 0.5));
-            }
-        }
+        let target = jittered_lattice([50, 50], 0.02, 0.5, &mut rng);
         for err in [1e-4f32, 1e-3, 1e-2] {
             let pred: Vec<f32> = target
                 .iter()
@@ -731,14 +742,7 @@ mod tests {
         )
         .expect("box");
         let mut rng = ChaCha8Rng::seed_from_u64(14);
-        let dx = 0.025f32;
-        let mut target = Vec::new();
-        for j in 0..80 {
-            for i in 0..40 {
-                target.push((i as f32 + 0.5) * dx + 0.3 * dx * (rng.random::<f32>() - 0.5));
-                target.push((j as f32 + 0.5) * dx + 0.3 * dx * (rng.random::<f32>() - 0.5));
-            }
-        }
+        let target = jittered_lattice([40, 80], 0.025, 0.3, &mut rng);
         let pred: Vec<f32> = target
             .iter()
             .map(|&p| p + 2e-3 * (rng.random::<f32>() - 0.5))
