@@ -78,10 +78,13 @@ fn every_family_config_loads_with_its_member_scenes() {
             let c = mrflow_app::family::FamilyConfig::load(&path, &[])
                 .unwrap_or_else(|e| panic!("{e:#}"));
             let members = c.members();
-            // LagrangeBench's 100/50/50, except the session-sized TGV family (10/2/6)
-            // and the ablations' half-resolution one (10/2/4)
+            // LagrangeBench's 100/50/50, except the session-sized TGV family (10/2/6),
+            // the session-sized RPF transient (16/2/6) and the ablations' half-resolution
+            // TGV (10/2/4)
             let want = if path.ends_with("tgv2d_small.yaml") {
                 18
+            } else if path.ends_with("rpf2d_transient_small.yaml") {
+                24
             } else if path.ends_with("tgv2d_ablation.yaml") {
                 16
             } else {
