@@ -1,0 +1,37 @@
+# GNS-5-64 on the RPF transient family (configs/families/rpf2d_transient_small.yaml: from
+# rest to t = 5, the force magnitude g drawn per trajectory from [0.5, 1.5] and given to the
+# network as the external-force feature), at the budget of one working session on this
+# 2-core CPU:
+#   family configs/families/rpf2d_transient_small.yaml --out data/rpf2d_transient_small --jobs 2
+#   train configs/train/gns_rpf2d_transient.yaml --out runs/gns_rpf2d_transient
+# The recipe of gns_tgv2d.yaml (LagrangeBench's defaults: 6 input frames, random-walk noise
+# 3e-4, batch 1, Adam from 5e-4 decaying by 0.1 per half run, the pushforward unrolls
+# 0/1/2/3 with weights 18/2/1/1 starting at 4%, 60% and 80% of the run) without its
+# learning-rate warm-up, which the ablations did not support (results/learning/ablations.json:
+# the run without it was better in both MSE20 and the long rollout). 6,000 steps is what
+# about 50 minutes of this machine allow at 3,200 particles
+# (results/learning/train_gns_rpf2d_transient.json has the measured budget).
+data:
+  source: {format: mrflow, path: data/rpf2d_transient_small}
+  input_frames: 6
+  batch_size: 1
+  noise_std: 3.0e-4
+  pushforward: {steps: [0, 240, 3600, 4800], unrolls: [0, 1, 2, 3], probs: [18, 2, 1, 1]}
+model:
+  latent: 64
+  hidden_layers: 2
+  processor: {kind: independent, layers: 5}
+  decoder: {kind: mean}
+optimizer:
+  lr: 5.0e-4
+  lr_final: 1.0e-6
+  decay_rate: 0.1
+  decay_steps: 3000
+schedule:
+  steps: 6000
+  checkpoint_every: 500
+  log_every: 50
+  validate_every: 1000
+  validation_steps: 20
+  validation_windows: 6
+seed: 0
