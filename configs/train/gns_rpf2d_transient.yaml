@@ -8,15 +8,16 @@
 # 3e-4, batch 1, Adam from 5e-4 decaying by 0.1 per half run, the pushforward unrolls
 # 0/1/2/3 with weights 18/2/1/1 starting at 4%, 60% and 80% of the run) without its
 # learning-rate warm-up, which the ablations did not support (results/learning/ablations.json:
-# the run without it was better in both MSE20 and the long rollout). 6,000 steps is what
-# about 50 minutes of this machine allow at 3,200 particles
+# the run without it was better in both MSE20 and the long rollout). 4,500 steps is what
+# about 50 minutes of this machine allowed at 3,200 particles on 2026-12-16, with about
+# 45% of its CPU time stolen by its neighbours
 # (results/learning/train_gns_rpf2d_transient.json has the measured budget).
 data:
   source: {format: mrflow, path: data/rpf2d_transient_small}
   input_frames: 6
   batch_size: 1
   noise_std: 3.0e-4
-  pushforward: {steps: [0, 240, 3600, 4800], unrolls: [0, 1, 2, 3], probs: [18, 2, 1, 1]}
+  pushforward: {steps: [0, 180, 2700, 3600], unrolls: [0, 1, 2, 3], probs: [18, 2, 1, 1]}
 model:
   latent: 64
   hidden_layers: 2
@@ -26,9 +27,9 @@ optimizer:
   lr: 5.0e-4
   lr_final: 1.0e-6
   decay_rate: 0.1
-  decay_steps: 3000
+  decay_steps: 2250
 schedule:
-  steps: 6000
+  steps: 4500
   checkpoint_every: 500
   log_every: 50
   validate_every: 1000
