@@ -32,6 +32,22 @@ pub mod tradeoff;
 /// Validation against analytic solutions.
 pub mod validate;
 
+/// mimalloc's `mi_option_purge_delay` (its index in `mi_option_t`, the same in the v2 and
+/// v3 headers the crate builds: the Rust bindings name only some options).
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// Tells mimalloc never to return freed memory to the kernel (its `purge_delay` of -1; the
+/// default purges after 10 ms). A training step frees its tape (hundreds of MB in blocks
+/// of about 100 KB) and allocates the same again at the next step; with purging, each
+/// step faulted those pages in anew: 149k page faults and a quarter of the host training
+/// step on `bench gns` (2,500 with this; `docs/experiments.md`). The cost is that a process
+/// keeps its peak memory until it exits. Every binary calls this first thing in `main`,
+/// with mimalloc as its allocator (without it, this only sets an option nobody reads).
+pub fn keep_freed_memory() {
+    // SAFETY: sets one integer option of the C library, valid at any time.
+    unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
+}
+
 /// Installs the `tracing` subscriber (`RUST_LOG` filters, default `info`).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()

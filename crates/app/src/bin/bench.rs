@@ -101,6 +101,7 @@ enum What {
 }
 
 fn main() -> Result<()> {
+    mrflow_app::keep_freed_memory();
     mrflow_app::init_logging();
     let all = |d: Vec<DeviceArg>| if d.is_empty() { available() } else { d };
     match Args::parse().what {

@@ -53,6 +53,7 @@ struct Args {
 }
 
 fn main() -> Result<()> {
+    mrflow_app::keep_freed_memory();
     let args = Args::parse();
     // SAFETY: first thing in main, no other thread runs yet.
     unsafe { args.device.make_default() };

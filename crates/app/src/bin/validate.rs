@@ -42,6 +42,7 @@ struct Args {
 }
 
 fn main() -> Result<()> {
+    mrflow_app::keep_freed_memory();
     mrflow_app::init_logging();
     let args = Args::parse();
     let device = args.device.device()?;
