@@ -341,3 +341,55 @@ fn members_that_draw_the_force_carry_it_into_both_layouts() {
     }
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn an_rpf_family_reports_each_members_profile_against_its_own_analytic_start_up() {
+    let (path, mut c) = config();
+    c.scene = "../scenes/rpf2d.yaml".into();
+    c.set = [
+        "dx=0.05",
+        "t_end=0.25",
+        "output.every=100",
+        "output.connectivity_radius=0.0725",
+    ]
+    .map(String::from)
+    .to_vec();
+    c.vary = vec![mrflow_app::family::Vary {
+        key: "body_force.magnitude".into(),
+        range: [0.5, 1.5],
+        log: false,
+    }];
+    let dev = common::cpu();
+    let root = common::temp_dir("family-profile");
+    let out = root.join("rpf");
+    let s = run_family(&path, &c, &options(&out, &dev, false)).unwrap();
+    assert!(s.kinetic_energy.is_none(), "not a Taylor-Green family");
+    let p = s.velocity_profile.clone().unwrap();
+    assert_eq!((p.members, p.relative_l2.len()), (4, 1));
+    let at = &p.relative_l2[0];
+    assert!((at.time - 0.25).abs() < 1e-12);
+    // measured 0.91-1.05% (dx 0.05, 800 particles)
+    assert!(at.spread.max < 0.03, "{at:?}");
+    // the report reads the same
+    let r = mrflow_app::family::report(&path, &c, &out).unwrap();
+    assert_eq!(r.velocity_profile.unwrap().relative_l2[0].spread, at.spread);
+    // against the other members' force magnitudes (the scenes in reverse order) the same
+    // trajectories are far off: the report uses each member's own g
+    let index = FamilyIndex::read(&out).unwrap();
+    let scene = common::root().join("configs/scenes/rpf2d.yaml");
+    let mut scenes: Vec<mrflow_sph::Scene> = index
+        .members
+        .iter()
+        .map(|m| mrflow_sph::Scene::load(&scene, &m.overrides).unwrap())
+        .collect();
+    scenes.reverse();
+    let wrong = mrflow_app::family::profile_report(&out, &index.members, &scenes)
+        .unwrap()
+        .unwrap();
+    // measured 33-125%
+    assert!(
+        wrong.relative_l2[0].spread.mean > 3.0 * at.spread.max,
+        "{wrong:?}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -194,6 +194,9 @@ pub struct FamilySummary {
     /// For a Taylor-Green scene: the kinetic energy against the analytic decay, over the
     /// complete members.
     pub kinetic_energy: Option<EnergyReport>,
+    /// For a reverse Poiseuille flow from rest: the velocity profile against the analytic
+    /// start-up series, over the complete members.
+    pub velocity_profile: Option<ProfileReport>,
     /// The family directory.
     pub dir: PathBuf,
 }
@@ -209,7 +212,21 @@ pub struct EnergyReport {
     pub relative_error: Vec<EnergyAt>,
 }
 
-/// The relative kinetic-energy error at one time, over the members.
+/// The members' binned `u_x(y)` profile against the analytic start-up series of the
+/// reverse Poiseuille flow from rest (each member with its own force magnitude), as the
+/// relative L2 error over [`crate::validate::PROFILE_BINS`] slabs
+/// ([`crate::validate::rpf_profile`], the measure of `validate`).
+#[derive(Clone, Debug, Serialize)]
+pub struct ProfileReport {
+    /// Members measured (the complete ones).
+    pub members: usize,
+    /// The relative L2 error at t = 1, 2 (those before t_end) and t_end (the frame nearest
+    /// each), over the members.
+    pub relative_l2: Vec<EnergyAt>,
+}
+
+/// A relative error (of the kinetic energy, or of the velocity profile) at one time, over
+/// the members.
 #[derive(Clone, Debug, Serialize)]
 pub struct EnergyAt {
     /// Time of the frame.
@@ -234,11 +251,7 @@ pub fn energy_report(
         return Ok(None);
     };
     let nu = scene.kinematic_viscosity();
-    let mut times: Vec<f64> = [1.0, 2.0]
-        .into_iter()
-        .filter(|&t| t < scene.t_end)
-        .collect();
-    times.push(scene.t_end);
+    let times = report_times(scene);
     let mut errors: Vec<Vec<f64>> = vec![Vec::new(); times.len()];
     let mut at = vec![f64::NAN; times.len()];
     let mut measured = 0;
@@ -248,11 +261,7 @@ pub fn energy_report(
         let (_, n, dim) = traj.shape;
         let total: f64 = traj.mass.iter().sum();
         for (k, &t) in times.iter().enumerate() {
-            let Some(f) = (0..traj.times.len()).min_by(|&a, &b| {
-                (traj.times[a] - t)
-                    .abs()
-                    .total_cmp(&(traj.times[b] - t).abs())
-            }) else {
+            let Some(f) = nearest_frame(&traj.times, t) else {
                 continue;
             };
             let v = &traj.velocities[f * n * dim..(f + 1) * n * dim];
@@ -275,6 +284,91 @@ pub fn energy_report(
     Ok(Some(EnergyReport {
         members: measured,
         relative_error: errors
+            .into_iter()
+            .zip(at)
+            .map(|(e, time)| EnergyAt {
+                time,
+                spread: mrflow_learn::evaluate::Spread::of(e),
+            })
+            .collect(),
+    }))
+}
+
+/// The times the family reports: t = 1 and 2 where they come before `t_end`, and `t_end`.
+fn report_times(scene: &Scene) -> Vec<f64> {
+    let mut times: Vec<f64> = [1.0, 2.0]
+        .into_iter()
+        .filter(|&t| t < scene.t_end)
+        .collect();
+    times.push(scene.t_end);
+    times
+}
+
+/// The frame whose time is nearest `t` (`None` without frames).
+fn nearest_frame(times: &[f64], t: f64) -> Option<usize> {
+    (0..times.len()).min_by(|&a, &b| (times[a] - t).abs().total_cmp(&(times[b] - t).abs()))
+}
+
+/// [`ProfileReport`] of the complete members of a family of reverse Poiseuille flows from
+/// rest in 2D (`None` for other scenes or before any member is complete); `scenes[k]` is
+/// member `k`'s scene, with its own force magnitude.
+///
+/// # Errors
+/// When a complete member's trajectory cannot be read.
+pub fn profile_report(
+    out: &Path,
+    members: &[Member],
+    scenes: &[Scene],
+) -> Result<Option<ProfileReport>> {
+    let rpf_from_rest = |s: &Scene| {
+        matches!(
+            s.body_force,
+            Some(mrflow_graphs::BodyForce::ReversePoiseuille { .. })
+        ) && s.initial_velocity.is_none()
+            && s.dim() == 2
+    };
+    if scenes.is_empty() || !scenes.iter().all(rpf_from_rest) {
+        return Ok(None);
+    }
+    let times = report_times(&scenes[0]);
+    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); times.len()];
+    let mut at = vec![f64::NAN; times.len()];
+    let mut measured = 0;
+    for (m, scene) in members.iter().zip(scenes) {
+        if !is_complete(&m.dir(out)) {
+            continue;
+        }
+        let path = m.dir(out).join(mrflow_data::trajectory::TRAJECTORY);
+        let traj = mrflow_data::read_trajectory(&path)?;
+        for (k, &t) in times.iter().enumerate() {
+            let Some(f) = nearest_frame(&traj.times, t) else {
+                continue;
+            };
+            let frame = traj.frame(f);
+            let particles = mrflow_sph::Particles {
+                dim: traj.shape.2,
+                positions: frame.positions,
+                velocities: frame.velocities,
+                mass: frame.mass,
+            };
+            let profile = crate::validate::rpf_profile(
+                &particles,
+                scene,
+                traj.times[f],
+                crate::validate::PROFILE_BINS,
+            )
+            .with_context(|| format!("{}", path.display()))?;
+            errors[k].push(profile.rel_l2);
+            at[k] = traj.times[f];
+        }
+        measured += 1;
+    }
+    if measured == 0 {
+        return Ok(None);
+    }
+    Ok(Some(ProfileReport {
+        members: measured,
+        relative_l2: errors
             .into_iter()
             .zip(at)
             .map(|(e, time)| EnergyAt {
@@ -411,6 +505,8 @@ pub struct FamilyReport {
     pub timed: usize,
     /// See [`EnergyReport`].
     pub kinetic_energy: Option<EnergyReport>,
+    /// See [`ProfileReport`].
+    pub velocity_profile: Option<ProfileReport>,
     /// The family directory.
     pub dir: PathBuf,
 }
@@ -443,6 +539,7 @@ pub fn report(config_path: &Path, config: &FamilyConfig, out: &Path) -> Result<F
         timed: walls.len(),
         member_wall_s: (!walls.is_empty()).then(|| mrflow_learn::evaluate::Spread::of(walls)),
         kinetic_energy: energy_report(out, &members, &scenes[0])?,
+        velocity_profile: profile_report(out, &members, &scenes)?,
         dir: out.to_path_buf(),
     })
 }
@@ -479,6 +576,7 @@ pub fn run_family(
     let lagrangebench = complete && write_lagrangebench(opts.out)?;
     walls.sort_by(f64::total_cmp);
     let kinetic_energy = energy_report(opts.out, &members, &scenes[0])?;
+    let velocity_profile = profile_report(opts.out, &members, &scenes)?;
     Ok(FamilySummary {
         outcome: if complete {
             Outcome::Complete
@@ -494,6 +592,7 @@ pub fn run_family(
         jobs: opts.jobs,
         lagrangebench,
         kinetic_energy,
+        velocity_profile,
         dir: opts.out.to_path_buf(),
     })
 }
