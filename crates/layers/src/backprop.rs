@@ -241,6 +241,24 @@ struct MlpGrad {
     norm: Option<(Vec<f32>, Option<Vec<f32>>)>,
 }
 
+impl MlpGrad {
+    /// Adds the hidden layers' and the norm's gradients of `p` (a block's partial ones).
+    fn add_hidden(&mut self, p: MlpGrad) {
+        for (acc, p) in self.hidden.iter_mut().zip(p.hidden) {
+            add(&mut acc.w, &p.w);
+            if let (Some(a), Some(b)) = (acc.b.as_mut(), p.b) {
+                add(a, &b);
+            }
+        }
+        if let (Some((dg, db)), Some((pdg, pdb))) = (self.norm.as_mut(), p.norm) {
+            add(dg, &pdg);
+            if let (Some(a), Some(b)) = (db.as_mut(), pdb) {
+                add(a, &b);
+            }
+        }
+    }
+}
+
 impl HostMlp {
     fn new(m: &Mlp) -> Self {
         Self {
@@ -387,18 +405,7 @@ impl HostMlp {
             })
             .collect();
         for pg in partial {
-            for (acc, p) in g.hidden.iter_mut().zip(pg.hidden) {
-                add(&mut acc.w, &p.w);
-                if let (Some(a), Some(b)) = (acc.b.as_mut(), p.b) {
-                    add(a, &b);
-                }
-            }
-            if let (Some((dg, db)), Some((pdg, pdb))) = (g.norm.as_mut(), pg.norm) {
-                add(dg, &pdg);
-                if let (Some(a), Some(b)) = (db.as_mut(), pdb) {
-                    add(a, &b);
-                }
-            }
+            g.add_hidden(pg);
         }
         dpre
     }
@@ -608,12 +615,10 @@ impl HostLayer {
             node.first_block(0, &h[r0 * lat..(r0 + n) * lat], n, pre, false);
             node.first_block(1, &agg[r0 * lat..(r0 + n) * lat], n, pre, true);
         });
-        let h_in = h.clone();
-        h.par_iter_mut().zip(&u).for_each(|(x, d)| *x += d);
+        // the residuals into new arrays; the tape takes the inputs (no copies)
+        let h_in = std::mem::replace(h, residual(h, &u, lat));
         let e_in = if !last {
-            let e_in = e.clone();
-            e.par_iter_mut().zip(&m).for_each(|(x, d)| *x += d);
-            e_in
+            std::mem::replace(e, residual(e, &m, lat))
         } else {
             std::mem::take(e)
         };
@@ -652,19 +657,11 @@ impl HostLayer {
         mm(
             &mut dagg, &dnpre, false, &ua.w, true, n_node, ua.d_out, lat, false,
         );
-        // messages: the aggregation and the edge residual e' = e + m
-        let mut dm = de.clone();
-        dm.par_chunks_mut(lat).enumerate().for_each(|(t, row)| {
-            let r = tape.receivers[t] * lat;
-            for (d, v) in row.iter_mut().zip(&dagg[r..r + lat]) {
-                *d += v;
-            }
-        });
-        let dpre = self.edge.backward(&st.edge, dm, g.edge);
+        // messages (the aggregation and the edge residual e' = e + m) and the edge MLP,
+        // block by block
         let w = self.edge.width();
-        self.edge.first_layer_grads(0, &st.e, &dpre, n_edge, g.edge);
-        let we = &self.edge.input[0];
-        mm(de, &dpre, false, &we.w, true, n_edge, w, lat, true);
+        let dpre = self.edge_backward(st, tape, &dagg, de, g.edge, lat);
+        debug_assert_eq!(dpre.len(), n_edge * w);
         // the projections P = h [W_s | W_r], gathered by sender and receiver
         let mut dp = vec![0.0f32; n_node * 2 * w];
         tape.by_sender.sum_into(&mut dp, 2 * w, 0, &dpre, w);
@@ -672,6 +669,76 @@ impl HostLayer {
         mm(g.sr, &st.h, true, &dp, false, lat, n_node, 2 * w, true);
         mm(dh, &dp, false, &self.sr, true, n_node, 2 * w, lat, true);
     }
+}
+
+impl HostLayer {
+    /// Backward through the messages of [`HostLayer::forward`], one block of [`ROWS`] edges
+    /// per task, each in cache from its gradient to its weights' partial gradients:
+    /// `dm = de + dagg[receiver]` (the edge residual and the aggregation), the edge MLP's
+    /// hidden layers and norm, then its first layer's `e` block (`dW_e += e^T dpre`,
+    /// `db += sum dpre`, and `de += dpre W_e^T` in place). Returns `dpre` `[n_edge, width]`
+    /// for the sender and receiver projections. Partial gradients are summed in block
+    /// order, so the result does not depend on the threads.
+    fn edge_backward(
+        &self,
+        st: &StepTape,
+        tape: &Tape,
+        dagg: &[f32],
+        de: &mut [f32],
+        g: &mut MlpGrad,
+        lat: usize,
+    ) -> Vec<f32> {
+        let edge = &self.edge;
+        let (w, we) = (edge.width(), &edge.input[0]);
+        let mut dpre = vec![0.0f32; st.edge.rows * w];
+        let partial: Vec<(MlpGrad, LinGrad)> = de
+            .par_chunks_mut(ROWS * lat)
+            .zip(dpre.par_chunks_mut(ROWS * w))
+            .zip(&st.edge.blocks)
+            .enumerate()
+            .map(|(k, ((de, dpre), t))| {
+                let (r0, n) = (k * ROWS, de.len() / lat);
+                let mut dz = de.to_vec();
+                for (row, &r) in dz.chunks_exact_mut(lat).zip(&tape.receivers[r0..r0 + n]) {
+                    add(row, &dagg[r * lat..(r + 1) * lat]);
+                }
+                let mut pg = edge.zeros_hidden();
+                backward_block(edge.simd, edge, t, &mut dz, &mut pg);
+                let mut lg = LinGrad::zeros(we);
+                let e = &st.e[r0 * lat..(r0 + n) * lat];
+                mm_local(&mut lg.w, e, true, &dz, false, lat, n, w, true);
+                if let Some(db) = lg.b.as_mut() {
+                    for row in dz.chunks_exact(w) {
+                        add(db, row);
+                    }
+                }
+                mm_local(de, &dz, false, &we.w, true, n, w, lat, true);
+                dpre.copy_from_slice(&dz);
+                (pg, lg)
+            })
+            .collect();
+        for (pg, lg) in partial {
+            g.add_hidden(pg);
+            add(&mut g.input[0].w, &lg.w);
+            if let (Some(a), Some(b)) = (g.input[0].b.as_mut(), lg.b) {
+                add(a, &b);
+            }
+        }
+        dpre
+    }
+}
+
+/// `x + d` row block by row block, in parallel, as a new array.
+fn residual(x: &[f32], d: &[f32], cols: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; x.len()];
+    out.par_chunks_mut(ROWS * cols)
+        .zip(x.par_chunks(ROWS * cols).zip(d.par_chunks(ROWS * cols)))
+        .for_each(|(o, (x, d))| {
+            for ((o, a), b) in o.iter_mut().zip(x).zip(d) {
+                *o = a + b;
+            }
+        });
+    out
 }
 
 /// Where one layer's gradients accumulate: its edge and node MLPs and `d[W_s | W_r]`.
@@ -869,7 +936,9 @@ mod tests {
     /// every latent gets a gradient of its own).
     fn compare(mode: WeightMode, seed: u64) -> f32 {
         let device = Device::flex().autodiff();
-        let (n, e, f_node, f_edge) = (40, 200, 7, 3);
+        // more rows than one block of ROWS (256) on both nodes and edges, with a partial
+        // last block, so the per-block partial gradients and their sums are exercised
+        let (n, e, f_node, f_edge) = (300, 700, 7, 3);
         let graph = RandomGraph::new(n, e, f_node, f_edge, seed, &device);
         let config = GnsConfig {
             latent: 16,
