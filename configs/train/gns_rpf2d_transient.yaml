@@ -4,17 +4,16 @@
 # 2-core CPU:
 #   family configs/families/rpf2d_transient_small.yaml --out data/rpf2d_transient_small --jobs 2
 #   train configs/train/gns_rpf2d_transient.yaml --out runs/gns_rpf2d_transient
-# The recipe of gns_tgv2d.yaml (LagrangeBench's defaults: 6 input frames, batch 1, Adam from 5e-4 decaying by 0.1 per half run, the pushforward unrolls
-# 0/1/2/3 with weights 18/2/1/1 starting at 4%, 60% and 80% of the run) without its
+# The recipe of gns_tgv2d.yaml (LagrangeBench's defaults: 6 input frames, batch 1, Adam
+# from 5e-4 decaying by 0.1 per half run, the pushforward unrolls 0/1/2/3 with weights 18/2/1/1 starting at 4%, 60% and 80% of the run) without its
 # learning-rate warm-up, which the ablations did not support (results/learning/ablations.json:
 # the run without it was better in both MSE20 and the long rollout), and with the random-walk
 # noise at 3e-5 instead of LagrangeBench's 3e-4: this flow's acceleration is the viscous
 # term nu u_yy, which the network reads from the velocity differences of neighbouring rows,
 # about 3e-4 per frame at g = 1 (u_yy dx^2 dt_frame with u_yy ~ g/nu = 10, dx = 0.025,
 # dt_frame = 0.05), as small as the noise of 3e-4 itself; trained with it, the model
-# was no better than constant velocity (results/learning/rpf2d_transient_noise3e-4_test.json). 4,500 steps is what
-# about 50 minutes of this machine allowed at 3,200 particles on 2026-12-16, with about
-# 45% of its CPU time stolen by its neighbours
+# was no better than constant velocity (results/learning/rpf2d_transient_noise3e-4_test.json).
+# 4,500 steps took 24 minutes of this machine on 2026-12-16
 # (results/learning/train_gns_rpf2d_transient.json has the measured budget).
 data:
   source: {format: mrflow, path: data/rpf2d_transient_small}
