@@ -37,12 +37,11 @@ def main():
     for d in dirs:
         try:
             meta = json.load(open(os.path.join(d, "metadata.json")))
+            box = np.array(meta["box_hi"], dtype=np.float64) - np.array(meta["box_lo"], dtype=np.float64)
+            periodic = np.array(meta["periodic"], dtype=bool)
             x = np.load(os.path.join(d, "trajectory.npz"))["positions"].astype(np.float64)
         except (OSError, KeyError, ValueError) as e:
-            sys.exit(f"{d}: {e}")
-        lo, hi = np.array(meta["bounds"], dtype=np.float64).T
-        box = hi - lo
-        periodic = np.array(meta["periodic"], dtype=bool)
+            sys.exit(f"{d}: {type(e).__name__} {e}")
 
         def wrap(v):
             return np.where(periodic, (v + box / 2) % box - box / 2, v)
