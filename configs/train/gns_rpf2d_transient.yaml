@@ -13,7 +13,7 @@
 # about 3e-4 per frame at g = 1 (u_yy dx^2 dt_frame with u_yy ~ g/nu = 10, dx = 0.025,
 # dt_frame = 0.05), as small as the noise of 3e-4 itself; trained with it, the model
 # was no better than constant velocity (results/learning/rpf2d_transient_noise3e-4_test.json).
-# 4,500 steps took 24 minutes of this machine on 2026-12-16
+# 4,500 steps took 28-30 minutes of this machine on 2026-12-16
 # (results/learning/train_gns_rpf2d_transient.json has the measured budget).
 data:
   source: {format: mrflow, path: data/rpf2d_transient_small}
