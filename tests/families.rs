@@ -292,23 +292,31 @@ fn relaxation_survives_particles_that_start_almost_on_top_of_each_other() {
     }
 }
 
-#[test]
-fn members_that_draw_the_force_carry_it_into_both_layouts() {
+/// A small RPF family (4 members, as [`config`]'s) with the overrides `set`, each member
+/// drawing its force magnitude from `range`.
+fn rpf_config(set: [&str; 4], range: [f64; 2]) -> (PathBuf, FamilyConfig) {
     let (path, mut c) = config();
     c.scene = "../scenes/rpf2d.yaml".into();
-    c.set = [
-        "dx=0.1",
-        "t_end=0.05",
-        "output.every=25",
-        "output.connectivity_radius=0.145",
-    ]
-    .map(String::from)
-    .to_vec();
+    c.set = set.map(String::from).to_vec();
     c.vary = vec![mrflow_app::family::Vary {
         key: "body_force.magnitude".into(),
-        range: [0.5, 2.0],
+        range,
         log: false,
     }];
+    (path, c)
+}
+
+#[test]
+fn members_that_draw_the_force_carry_it_into_both_layouts() {
+    let (path, c) = rpf_config(
+        [
+            "dx=0.1",
+            "t_end=0.05",
+            "output.every=25",
+            "output.connectivity_radius=0.145",
+        ],
+        [0.5, 2.0],
+    );
     let dev = common::cpu();
     let root = common::temp_dir("family-force");
     let out = root.join("rpf");
@@ -344,21 +352,15 @@ fn members_that_draw_the_force_carry_it_into_both_layouts() {
 
 #[test]
 fn an_rpf_family_reports_each_members_profile_against_its_own_analytic_start_up() {
-    let (path, mut c) = config();
-    c.scene = "../scenes/rpf2d.yaml".into();
-    c.set = [
-        "dx=0.05",
-        "t_end=0.25",
-        "output.every=100",
-        "output.connectivity_radius=0.0725",
-    ]
-    .map(String::from)
-    .to_vec();
-    c.vary = vec![mrflow_app::family::Vary {
-        key: "body_force.magnitude".into(),
-        range: [0.5, 1.5],
-        log: false,
-    }];
+    let (path, c) = rpf_config(
+        [
+            "dx=0.05",
+            "t_end=0.25",
+            "output.every=100",
+            "output.connectivity_radius=0.0725",
+        ],
+        [0.5, 1.5],
+    );
     let dev = common::cpu();
     let root = common::temp_dir("family-profile");
     let out = root.join("rpf");

@@ -251,47 +251,65 @@ pub fn energy_report(
         return Ok(None);
     };
     let nu = scene.kinematic_viscosity();
+    let measured = errors_at_report_times(out, members, scene, |_, traj, f| {
+        let (_, n, dim) = traj.shape;
+        let total: f64 = traj.mass.iter().sum();
+        let v = &traj.velocities[f * n * dim..(f + 1) * n * dim];
+        let e: f64 = v
+            .chunks_exact(dim)
+            .zip(&traj.mass)
+            .map(|(v, m)| 0.5 * m * v.iter().map(|x| x * x).sum::<f64>())
+            .sum::<f64>()
+            / total;
+        let exact = mrflow_sph::analytic::taylor_green_kinetic_energy(traj.times[f], amplitude, nu);
+        Ok(e / exact - 1.0)
+    })?;
+    Ok(measured.map(|(members, relative_error)| EnergyReport {
+        members,
+        relative_error,
+    }))
+}
+
+/// `error(k, trajectory, frame)` of every complete member `k` at the frame nearest each of
+/// the family's report times ([`report_times`] of `scene`), over the members: their count
+/// and the spread at each time (`None` before any member is complete).
+fn errors_at_report_times(
+    out: &Path,
+    members: &[Member],
+    scene: &Scene,
+    mut error: impl FnMut(usize, &mrflow_data::trajectory::Trajectory, usize) -> Result<f64>,
+) -> Result<Option<(usize, Vec<EnergyAt>)>> {
     let times = report_times(scene);
     let mut errors: Vec<Vec<f64>> = vec![Vec::new(); times.len()];
     let mut at = vec![f64::NAN; times.len()];
     let mut measured = 0;
-    for m in members.iter().filter(|m| is_complete(&m.dir(out))) {
+    for (k, m) in members.iter().enumerate() {
+        if !is_complete(&m.dir(out)) {
+            continue;
+        }
         let path = m.dir(out).join(mrflow_data::trajectory::TRAJECTORY);
         let traj = mrflow_data::read_trajectory(&path)?;
-        let (_, n, dim) = traj.shape;
-        let total: f64 = traj.mass.iter().sum();
-        for (k, &t) in times.iter().enumerate() {
+        for (i, &t) in times.iter().enumerate() {
             let Some(f) = nearest_frame(&traj.times, t) else {
                 continue;
             };
-            let v = &traj.velocities[f * n * dim..(f + 1) * n * dim];
-            let e: f64 = v
-                .chunks_exact(dim)
-                .zip(&traj.mass)
-                .map(|(v, m)| 0.5 * m * v.iter().map(|x| x * x).sum::<f64>())
-                .sum::<f64>()
-                / total;
-            let exact =
-                mrflow_sph::analytic::taylor_green_kinetic_energy(traj.times[f], amplitude, nu);
-            errors[k].push(e / exact - 1.0);
-            at[k] = traj.times[f];
+            errors[i].push(error(k, &traj, f).with_context(|| format!("{}", path.display()))?);
+            at[i] = traj.times[f];
         }
         measured += 1;
     }
     if measured == 0 {
         return Ok(None);
     }
-    Ok(Some(EnergyReport {
-        members: measured,
-        relative_error: errors
-            .into_iter()
-            .zip(at)
-            .map(|(e, time)| EnergyAt {
-                time,
-                spread: mrflow_learn::evaluate::Spread::of(e),
-            })
-            .collect(),
-    }))
+    let spreads = errors
+        .into_iter()
+        .zip(at)
+        .map(|(e, time)| EnergyAt {
+            time,
+            spread: mrflow_learn::evaluate::Spread::of(e),
+        })
+        .collect();
+    Ok(Some((measured, spreads)))
 }
 
 /// The times the family reports: t = 1 and 2 where they come before `t_end`, and `t_end`.
@@ -330,52 +348,25 @@ pub fn profile_report(
     if scenes.is_empty() || !scenes.iter().all(rpf_from_rest) {
         return Ok(None);
     }
-    let times = report_times(&scenes[0]);
-    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); times.len()];
-    let mut at = vec![f64::NAN; times.len()];
-    let mut measured = 0;
-    for (m, scene) in members.iter().zip(scenes) {
-        if !is_complete(&m.dir(out)) {
-            continue;
-        }
-        let path = m.dir(out).join(mrflow_data::trajectory::TRAJECTORY);
-        let traj = mrflow_data::read_trajectory(&path)?;
-        for (k, &t) in times.iter().enumerate() {
-            let Some(f) = nearest_frame(&traj.times, t) else {
-                continue;
-            };
-            let frame = traj.frame(f);
-            let particles = mrflow_sph::Particles {
-                dim: traj.shape.2,
-                positions: frame.positions,
-                velocities: frame.velocities,
-                mass: frame.mass,
-            };
-            let profile = crate::validate::rpf_profile(
-                &particles,
-                scene,
-                traj.times[f],
-                crate::validate::PROFILE_BINS,
-            )
-            .with_context(|| format!("{}", path.display()))?;
-            errors[k].push(profile.rel_l2);
-            at[k] = traj.times[f];
-        }
-        measured += 1;
+    if scenes.len() != members.len() {
+        bail!(
+            "profile report: {} scenes for {} members",
+            scenes.len(),
+            members.len()
+        );
     }
-    if measured == 0 {
-        return Ok(None);
-    }
-    Ok(Some(ProfileReport {
-        members: measured,
-        relative_l2: errors
-            .into_iter()
-            .zip(at)
-            .map(|(e, time)| EnergyAt {
-                time,
-                spread: mrflow_learn::evaluate::Spread::of(e),
-            })
-            .collect(),
+    let measured = errors_at_report_times(out, members, &scenes[0], |k, traj, f| {
+        let profile = crate::validate::rpf_profile(
+            &crate::pictures::frame_particles(traj, f),
+            &scenes[k],
+            traj.times[f],
+            crate::validate::PROFILE_BINS,
+        )?;
+        Ok(profile.rel_l2)
+    })?;
+    Ok(measured.map(|(members, relative_l2)| ProfileReport {
+        members,
+        relative_l2,
     }))
 }
 

@@ -20,16 +20,21 @@ struct Dataset {
     traj: Trajectory,
 }
 
+/// The live particles of frame `t` of `traj`.
+pub(crate) fn frame_particles(traj: &Trajectory, t: usize) -> Particles {
+    let f = traj.frame(t);
+    Particles {
+        dim: traj.shape.2,
+        positions: f.positions,
+        velocities: f.velocities,
+        mass: f.mass,
+    }
+}
+
 impl Dataset {
     /// The live particles of frame `t`.
     fn frame(&self, t: usize) -> Particles {
-        let f = self.traj.frame(t);
-        Particles {
-            dim: self.traj.shape.2,
-            positions: f.positions,
-            velocities: f.velocities,
-            mass: f.mass,
-        }
+        frame_particles(&self.traj, t)
     }
 
     fn frames(&self) -> usize {

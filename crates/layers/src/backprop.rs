@@ -206,6 +206,14 @@ impl LinGrad {
             b: l.b.as_ref().map(|b| vec![0.0; b.len()]),
         }
     }
+
+    /// Adds `p` (a block's partial gradients).
+    fn add(&mut self, p: &LinGrad) {
+        add(&mut self.w, &p.w);
+        if let (Some(a), Some(b)) = (self.b.as_mut(), p.b.as_ref()) {
+            add(a, b);
+        }
+    }
 }
 
 /// An MLP on the host: the first layer in input blocks (only the first has a bias), the
@@ -244,11 +252,8 @@ struct MlpGrad {
 impl MlpGrad {
     /// Adds the hidden layers' and the norm's gradients of `p` (a block's partial ones).
     fn add_hidden(&mut self, p: MlpGrad) {
-        for (acc, p) in self.hidden.iter_mut().zip(p.hidden) {
-            add(&mut acc.w, &p.w);
-            if let (Some(a), Some(b)) = (acc.b.as_mut(), p.b) {
-                add(a, &b);
-            }
+        for (acc, p) in self.hidden.iter_mut().zip(&p.hidden) {
+            acc.add(p);
         }
         if let (Some((dg, db)), Some((pdg, pdb))) = (self.norm.as_mut(), p.norm) {
             add(dg, &pdg);
@@ -616,9 +621,9 @@ impl HostLayer {
             node.first_block(1, &agg[r0 * lat..(r0 + n) * lat], n, pre, true);
         });
         // the residuals into new arrays; the tape takes the inputs (no copies)
-        let h_in = std::mem::replace(h, residual(h, &u, lat));
+        let h_in = std::mem::replace(h, residual(h, &u));
         let e_in = if !last {
-            std::mem::replace(e, residual(e, &m, lat))
+            std::mem::replace(e, residual(e, &m))
         } else {
             std::mem::take(e)
         };
@@ -719,26 +724,15 @@ impl HostLayer {
             .collect();
         for (pg, lg) in partial {
             g.add_hidden(pg);
-            add(&mut g.input[0].w, &lg.w);
-            if let (Some(a), Some(b)) = (g.input[0].b.as_mut(), lg.b) {
-                add(a, &b);
-            }
+            g.input[0].add(&lg);
         }
         dpre
     }
 }
 
-/// `x + d` row block by row block, in parallel, as a new array.
-fn residual(x: &[f32], d: &[f32], cols: usize) -> Vec<f32> {
-    let mut out = vec![0.0f32; x.len()];
-    out.par_chunks_mut(ROWS * cols)
-        .zip(x.par_chunks(ROWS * cols).zip(d.par_chunks(ROWS * cols)))
-        .for_each(|(o, (x, d))| {
-            for ((o, a), b) in o.iter_mut().zip(x).zip(d) {
-                *o = a + b;
-            }
-        });
-    out
+/// `x + d` as a new array, in parallel.
+fn residual(x: &[f32], d: &[f32]) -> Vec<f32> {
+    x.par_iter().zip(d).map(|(a, b)| a + b).collect()
 }
 
 /// Where one layer's gradients accumulate: its edge and node MLPs and `d[W_s | W_r]`.
