@@ -1,7 +1,10 @@
 //! Input features of the graph network simulator, only those a scene needs
 //! (Sanchez-Gonzalez et al. 2020, sec. 3; LagrangeBench's GNS featurizer).
 //!
-//! Nodes: the normalised velocity history (always); a one-hot particle type when the
+//! Nodes: the normalised velocity history (always); optionally the latest accelerations of
+//! that history, `v_k - v_(k-1)` normalised by the acceleration statistics (the per-frame
+//! change a flow that spins up or brakes is made of, which the velocity history shows only
+//! as a small fraction of its normalised values); a one-hot particle type when the
 //! dataset has more than one type; a one-hot resolution when the scene is multi-resolution;
 //! the external force when the scene has one; the clipped distances to the box's faces
 //! along open (non-periodic) axes only, i.e. only when the scene has walls. Edges: the
@@ -22,6 +25,11 @@ pub struct Features {
     pub dim: usize,
     /// Velocities in the history (input frames - 1; LagrangeBench: 5).
     pub n_velocities: usize,
+    /// The latest accelerations of the velocity history as node features, each
+    /// `v_k - v_(k-1)` normalised like the target acceleration (at most `n_velocities - 1`;
+    /// default 0, LagrangeBench's features).
+    #[serde(default)]
+    pub n_accelerations: usize,
     /// Particle types; a one-hot type feature is added when more than one.
     pub n_particle_types: usize,
     /// Multi-resolution: a one-hot fine/coarse feature.
@@ -43,7 +51,7 @@ impl Features {
 
     /// Width of the node features.
     pub fn node_width(&self) -> usize {
-        let mut w = self.n_velocities * self.dim;
+        let mut w = (self.n_velocities + self.n_accelerations) * self.dim;
         if self.n_particle_types > 1 {
             w += self.n_particle_types;
         }
@@ -145,6 +153,19 @@ impl Features {
         let std = Normaliser::row(&norm.velocity_std, &device).reshape([1, 1, d]);
         let v = (g.velocity_history.clone() - mean) / std; // [t-1, n, d]
         let mut parts = vec![v.swap_dims(0, 1).reshape([n, t1 * d])]; // [n, (t-1) d]
+        let k = self.n_accelerations;
+        if k > 0 {
+            assert!(
+                k < t1,
+                "{k} accelerations need more than {t1} velocities in the history"
+            );
+            let h = &g.velocity_history;
+            let a = h.clone().slice(s![t1 - k..t1]) - h.clone().slice(s![t1 - k - 1..t1 - 1]);
+            let mean = Normaliser::row(&norm.acceleration_mean, &device).reshape([1, 1, d]);
+            let std = Normaliser::row(&norm.acceleration_std, &device).reshape([1, 1, d]);
+            let a = (a - mean) / std; // [k, n, d]
+            parts.push(a.swap_dims(0, 1).reshape([n, k * d]));
+        }
         if self.n_particle_types > 1 {
             let types = g.particle_type.clone();
             let onehot: Vec<Tensor<2>> = (0..self.n_particle_types)
@@ -210,6 +231,7 @@ mod tests {
         Features {
             dim: 2,
             n_velocities: 2,
+            n_accelerations: 0,
             n_particle_types: types,
             resolution: false,
             external_force: force,
@@ -359,6 +381,40 @@ mod tests {
             assert!((e[k * 3 + 2] - norm2.sqrt()).abs() < 1e-5);
             if k >= g.n_edge {
                 assert_eq!(&e[k * 3..k * 3 + 3], &[0.0, 0.0, 0.0]);
+            }
+        }
+    }
+
+    #[test]
+    fn acceleration_features_are_the_normalised_second_differences_across_the_seam() {
+        // frames() moves particle i by vel_i * t * (1 + 0.1 t): velocities 1.1 vel and
+        // 1.3 vel, so the one acceleration of the history is 0.2 vel
+        let f = Features {
+            n_accelerations: 1,
+            ..features(true, 1, false)
+        };
+        assert_eq!(f.node_width(), 6);
+        let vel = [[0.01f32, 0.0], [-0.01, 0.02], [0.0, -0.01]];
+        let norm = Normaliser::new(
+            (&[0.0, 0.0], &[0.01, 0.02]),
+            (&[5e-4, -1e-4], &[1e-3, 2e-3]),
+            0.0,
+        );
+        // a shift that carries particle 0 across x = 0 between its frames
+        for shift in [[0.0, 0.0], [0.95, 0.47]] {
+            let g = graph(&frames(shift), &[0, 0, 0], true);
+            let nodes = to_vec(f.nodes(&g, &norm));
+            for (i, v) in vel.iter().enumerate() {
+                for a in 0..2 {
+                    let want = (0.2 * v[a] - norm.acceleration_mean[a] as f32)
+                        / norm.acceleration_std[a] as f32;
+                    let got = nodes[i * 6 + 4 + a];
+                    assert!((got - want).abs() < 2e-3, "particle {i} axis {a}: {got} vs {want}");
+                    // the velocity columns are unchanged by the option
+                    let vel_got = nodes[i * 6 + 2 + a];
+                    let vel_want = 1.3 * v[a] / norm.velocity_std[a] as f32;
+                    assert!((vel_got - vel_want).abs() < 2e-3, "{vel_got} vs {vel_want}");
+                }
             }
         }
     }

@@ -57,6 +57,11 @@ pub struct DataConfig {
     /// Input frames per sample (default: `6`, i.e. 5 velocities).
     #[serde(default = "default_input_frames")]
     pub input_frames: usize,
+    /// The latest accelerations of the input history (`v_k - v_(k-1)`, normalised like
+    /// the target) as extra node features, at most `input_frames - 2` (default: `0`,
+    /// LagrangeBench's features).
+    #[serde(default)]
+    pub input_accelerations: usize,
     /// Graphs per batch (default: `1`, LagrangeBench RPF-2D).
     #[serde(default = "default_batch")]
     pub batch_size: usize,
@@ -255,6 +260,15 @@ impl Validate for RunConfig {
             "must be at least 2 (one velocity)",
         )?;
         Invalid::check(
+            d.input_accelerations + 2 <= d.input_frames,
+            "data.input_accelerations",
+            d.input_accelerations,
+            format!(
+                "at most data.input_frames - 2 = {}: an acceleration needs two velocities of the history",
+                d.input_frames.saturating_sub(2)
+            ),
+        )?;
+        Invalid::check(
             d.batch_size >= 1,
             "data.batch_size",
             d.batch_size,
@@ -417,5 +431,23 @@ mod tests {
         );
         let e = config("  noise_relative: -1").unwrap_err().to_string();
         assert!(e.contains("data.noise_relative"), "{e}");
+    }
+
+    #[test]
+    fn input_accelerations_are_bounded_by_the_velocity_history() {
+        assert_eq!(config("").unwrap().data.input_accelerations, 0);
+        assert_eq!(
+            config("  input_accelerations: 4").unwrap().data.input_accelerations,
+            4
+        );
+        let e = config("  input_accelerations: 5").unwrap_err().to_string();
+        assert!(
+            e.contains("data.input_accelerations") && e.contains("5") && e.contains("= 4"),
+            "{e}"
+        );
+        let e = config("  input_frames: 3\n  input_accelerations: 2")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("data.input_accelerations") && e.contains("= 1"), "{e}");
     }
 }

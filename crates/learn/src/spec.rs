@@ -59,6 +59,7 @@ impl ModelSpec {
         let features = Features {
             dim: meta.dim,
             n_velocities: cfg.data.input_frames - 1,
+            n_accelerations: cfg.data.input_accelerations,
             n_particle_types: n_types,
             resolution: false,
             external_force: meta.external_force.is_some(),

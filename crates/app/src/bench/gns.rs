@@ -108,6 +108,7 @@ fn benchmark_spec(
     let features = Features {
         dim: 2,
         n_velocities: 5,
+        n_accelerations: 0,
         n_particle_types: 1,
         resolution: false,
         external_force: true,
