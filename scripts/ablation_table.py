@@ -12,7 +12,18 @@ import sys
 
 from provenance import write_results
 
-ORDER = ["base", "no_pushforward", "no_warmup", "noise_1e-4", "noise_1e-3", "clip_1", "batch_2"]
+ORDER = [
+    "base",
+    "no_pushforward",
+    "no_warmup",
+    "noise_1e-4",
+    "noise_1e-3",
+    "clip_1",
+    "batch_2",
+    "accelerations",
+    "combined",
+    "combined_accel",
+]
 
 
 def load(path):

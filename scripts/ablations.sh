@@ -19,8 +19,11 @@ declare -A SETS=(
   [noise_1e-3]="data.noise_std=1.0e-3"
   [clip_1]="optimizer.grad_clip_norm=1.0"
   [batch_2]="data.batch_size=2"
+  [accelerations]="data.input_accelerations=4"
+  [combined]="optimizer.warmup_steps=0 data.noise_std=1.0e-3 optimizer.grad_clip_norm=1.0"
+  [combined_accel]="optimizer.warmup_steps=0 data.noise_std=1.0e-3 optimizer.grad_clip_norm=1.0 data.input_accelerations=4"
 )
-ORDER=(base no_pushforward no_warmup noise_1e-4 noise_1e-3 clip_1 batch_2)
+ORDER=(base no_pushforward no_warmup noise_1e-4 noise_1e-3 clip_1 batch_2 accelerations combined combined_accel)
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=("${ORDER[@]}")
 mkdir -p "$OUT" runs/ablations
