@@ -409,7 +409,10 @@ mod tests {
                     let want = (0.2 * v[a] - norm.acceleration_mean[a] as f32)
                         / norm.acceleration_std[a] as f32;
                     let got = nodes[i * 6 + 4 + a];
-                    assert!((got - want).abs() < 2e-3, "particle {i} axis {a}: {got} vs {want}");
+                    assert!(
+                        (got - want).abs() < 2e-3,
+                        "particle {i} axis {a}: {got} vs {want}"
+                    );
                     // the velocity columns are unchanged by the option
                     let vel_got = nodes[i * 6 + 2 + a];
                     let vel_want = 1.3 * v[a] / norm.velocity_std[a] as f32;

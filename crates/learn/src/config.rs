@@ -437,7 +437,10 @@ mod tests {
     fn input_accelerations_are_bounded_by_the_velocity_history() {
         assert_eq!(config("").unwrap().data.input_accelerations, 0);
         assert_eq!(
-            config("  input_accelerations: 4").unwrap().data.input_accelerations,
+            config("  input_accelerations: 4")
+                .unwrap()
+                .data
+                .input_accelerations,
             4
         );
         let e = config("  input_accelerations: 5").unwrap_err().to_string();
@@ -448,6 +451,9 @@ mod tests {
         let e = config("  input_frames: 3\n  input_accelerations: 2")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("data.input_accelerations") && e.contains("= 1"), "{e}");
+        assert!(
+            e.contains("data.input_accelerations") && e.contains("= 1"),
+            "{e}"
+        );
     }
 }
