@@ -424,6 +424,26 @@ fn a_validation_split_without_a_long_enough_window_stops_before_training() {
 }
 
 #[test]
+fn a_model_json_with_more_accelerations_than_its_history_holds_is_an_error() {
+    use mrflow_learn::ModelSpec;
+    let cfg = config(30, "");
+    let ds = load_dataset(&cfg.data.source, 6).unwrap();
+    let mut spec = ModelSpec::new(&cfg, &ds, 8.0).unwrap();
+    let dir = common::temp_dir("model-json-accelerations");
+    spec.features.n_accelerations = 4;
+    spec.write(&dir).unwrap();
+    assert_eq!(ModelSpec::read(&dir).unwrap(), spec);
+    spec.features.n_accelerations = 5;
+    spec.write(&dir).unwrap();
+    let err = ModelSpec::read(&dir).unwrap_err().to_string();
+    assert!(
+        err.contains("model.json") && err.contains("features.n_accelerations 5"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn pushforward_trains_on_the_models_own_prediction_against_the_true_frame() {
     use mrflow_data::loader::UnrollWindow;
     use mrflow_learn::{ModelSpec, NextAcceleration, Objective};

@@ -107,6 +107,16 @@ impl ModelSpec {
                 reason: format!("format {:?}, expected {MODEL_FORMAT:?}", spec.format),
             });
         }
+        let f = &spec.features;
+        if f.n_accelerations >= f.n_velocities.max(1) {
+            return Err(LearnError::Format {
+                path,
+                reason: format!(
+                    "features.n_accelerations {} needs more velocities than features.n_velocities {}",
+                    f.n_accelerations, f.n_velocities
+                ),
+            });
+        }
         Ok(spec)
     }
 
