@@ -35,6 +35,9 @@ use crate::simd::{Simd, gemm_into, host_values, lane_sum, simd_dispatch};
 /// Rows per parallel task of the element-wise loops.
 const ROWS: usize = 256;
 
+/// Nodes per parallel task of the gathers onto nodes.
+const NODE_ROWS: usize = 64;
+
 /// `dst[m, n] (+)= op(a)[m, k] op(b)[k, n]`, row-major; `op(a) = a^T` when `at` (then `a`
 /// is stored `[k, m]`), likewise `bt`; `dst` is overwritten unless `acc`.
 #[allow(clippy::too_many_arguments)]
@@ -159,6 +162,24 @@ impl Lin {
             b_id: l.bias.as_ref().map(|b| b.id),
         }
     }
+
+    /// `n` rows of the bias (zeros without one): where `x W + b` starts.
+    fn bias_rows(&self, n: usize) -> Vec<f32> {
+        match &self.b {
+            Some(b) => b.repeat(n),
+            None => vec![0.0; n * self.d_out],
+        }
+    }
+
+    /// Writes the bias (zeros without one) into every row of `dst`.
+    fn fill_bias(&self, dst: &mut [f32]) {
+        match &self.b {
+            Some(b) => dst
+                .chunks_exact_mut(self.d_out)
+                .for_each(|row| row.copy_from_slice(b)),
+            None => dst.fill(0.0),
+        }
+    }
 }
 
 /// A LayerNorm on the host.
@@ -178,6 +199,60 @@ impl Ln {
             g,
             g_id: n.gamma.id,
             b_id: n.beta.as_ref().map(|b| b.id),
+        }
+    }
+
+    /// Normalises every row of `x` in place (`(x - mean) inv g + beta`) and returns
+    /// `xhat = (x - mean) inv` and `inv` of every row, for the backward pass.
+    #[inline(always)]
+    fn forward_in_place(&self, x: &mut [f32]) -> (Vec<f32>, Vec<f32>) {
+        let d = self.g.len();
+        let eps = LAYER_NORM_EPSILON as f32;
+        let mut xhat = Vec::with_capacity(x.len());
+        let mut inv = Vec::with_capacity(x.len() / d);
+        for row in x.chunks_exact_mut(d) {
+            let mean = lane_sum(row, |v| v) / d as f32;
+            let var = lane_sum(row, |v| (v - mean) * (v - mean)) / d as f32;
+            let s = 1.0 / (var + eps).sqrt();
+            inv.push(s);
+            let at = xhat.len();
+            xhat.extend(row.iter().map(|v| (v - mean) * s));
+            for ((v, h), (g, b)) in row
+                .iter_mut()
+                .zip(&xhat[at..])
+                .zip(self.g.iter().zip(&self.beta))
+            {
+                *v = h * g + b;
+            }
+        }
+        (xhat, inv)
+    }
+
+    /// Backward through [`Ln::forward_in_place`]: `dy` (the output's gradient, row by
+    /// row) becomes the input's, `inv (g dy - mean(g dy) - xhat mean(g dy xhat))`, and the
+    /// gain's and offset's gradients are added to `dg` and `db`.
+    #[inline(always)]
+    fn backward_in_place(
+        &self,
+        dy: &mut [f32],
+        xhat: &[f32],
+        inv: &[f32],
+        dg: &mut [f32],
+        mut db: Option<&mut Vec<f32>>,
+    ) {
+        let d = self.g.len();
+        for ((row, xh), &iv) in dy.chunks_exact_mut(d).zip(xhat.chunks_exact(d)).zip(inv) {
+            for ((a, r), x) in dg.iter_mut().zip(row.iter()).zip(xh) {
+                *a += r * x;
+            }
+            if let Some(db) = db.as_mut() {
+                add(db, row);
+            }
+            let m1 = lane_sum_pairs(row, &self.g, |r, g| r * g) / d as f32;
+            let m2 = lane_sum_triples(row, &self.g, xh) / d as f32;
+            for ((r, g), x) in row.iter_mut().zip(&self.g).zip(xh) {
+                *r = iv * (*r * g - m1 - x * m2);
+            }
         }
     }
 }
@@ -228,6 +303,7 @@ struct HostMlp {
 
 /// What an MLP's backward pass needs of one block of [`ROWS`] rows: the ReLU outputs and
 /// the normalised output.
+#[derive(Default)]
 struct BlockTape {
     /// `relu(z_i)` of every layer but the last, `[rows, width]` each.
     relu: Vec<Vec<f32>>,
@@ -236,9 +312,8 @@ struct BlockTape {
     inv: Vec<f32>,
 }
 
-/// The tape of an MLP: its rows and one [`BlockTape`] per block.
+/// The tape of an MLP: one [`BlockTape`] per block of [`ROWS`] rows.
 struct MlpTape {
-    rows: usize,
     blocks: Vec<BlockTape>,
 }
 
@@ -295,124 +370,99 @@ impl HostMlp {
         self.hidden.last().map_or(self.width(), |l| l.d_out)
     }
 
-    /// The whole MLP on `rows` rows, block by block: `first(row0, rows, pre)` writes a
-    /// block's first-layer pre-activation (bias included) into `pre`, in cache; the rest
-    /// follows (hidden layers, LayerNorm), and the tape keeps what the backward pass needs.
+    /// The whole MLP on `rows` rows, block by block: `first(row0, rows, pre)` adds a
+    /// block's first-layer product to `pre`, which holds the first layer's bias rows, in
+    /// cache; the rest follows (hidden layers, LayerNorm), and the tape keeps what the
+    /// backward pass needs.
     fn forward_blocks(
         &self,
         rows: usize,
         first: impl Fn(usize, usize, &mut [f32]) + Sync,
     ) -> (Vec<f32>, MlpTape) {
-        let (w, d_out) = (self.width(), self.d_out());
+        let d_out = self.d_out();
         let mut out = vec![0.0f32; rows * d_out];
         let blocks = out
             .par_chunks_mut(ROWS * d_out)
             .enumerate()
             .map(|(k, out)| {
                 let n = out.len() / d_out;
-                let mut pre = vec![0.0f32; n * w];
+                let mut pre = self.input[0].bias_rows(n);
                 first(k * ROWS, n, &mut pre);
-                let mut tape = BlockTape {
-                    relu: Vec::new(),
-                    xhat: Vec::new(),
-                    inv: Vec::new(),
-                };
-                finish_block(self.simd, self, &mut pre, out, &mut tape);
+                let mut tape = BlockTape::default();
+                finish_block(self.simd, self, pre, out, &mut tape);
                 tape
             })
             .collect();
-        (out, MlpTape { rows, blocks })
+        (out, MlpTape { blocks })
     }
 
-    /// `pre[n, width] = b + x W` for the first layer's block `k` (its bias only for the
-    /// first block), on the calling thread.
+    /// `pre[n, width] += x W` for the first layer's block `k`, on the calling thread.
     #[inline(always)]
-    fn first_block(&self, k: usize, x: &[f32], n: usize, pre: &mut [f32], add: bool) {
+    fn first_block(&self, k: usize, x: &[f32], n: usize, pre: &mut [f32]) {
         let l = &self.input[k];
-        if !add {
-            match &l.b {
-                Some(b) => {
-                    for row in pre.chunks_exact_mut(l.d_out) {
-                        row.copy_from_slice(b);
-                    }
-                }
-                None => pre.fill(0.0),
-            }
-        }
         mm_local(pre, x, false, &l.w, false, n, l.d_in, l.d_out, true);
     }
 
-    /// [`HostMlp::forward_blocks`] after the first layer, on one block of rows (`pre` is
-    /// scratch afterwards).
+    /// [`HostMlp::forward_blocks`] after the first layer, on one block of rows: each
+    /// activation is rectified in place and kept as the tape's ReLU output, the last
+    /// layer's product lands in `out` and is normalised there.
     #[inline(always)]
-    fn finish_block(&self, pre: &mut [f32], out: &mut [f32], tape: &mut BlockTape) {
+    fn finish_block(&self, pre: Vec<f32>, out: &mut [f32], tape: &mut BlockTape) {
         let n = pre.len() / self.width();
-        let mut x = pre.to_vec();
+        let mut x = pre;
         let mut relu = Vec::with_capacity(self.hidden.len());
-        for l in &self.hidden {
-            let r: Vec<f32> = x.iter().map(|v| v.max(0.0)).collect();
-            let mut z = vec![0.0f32; n * l.d_out];
-            if let Some(b) = &l.b {
-                for row in z.chunks_exact_mut(l.d_out) {
-                    row.copy_from_slice(b);
-                }
+        for (i, l) in self.hidden.iter().enumerate() {
+            for v in &mut x {
+                *v = v.max(0.0);
             }
-            mm_local(&mut z, &r, false, &l.w, false, n, l.d_in, l.d_out, true);
-            relu.push(r);
-            x = z;
-        }
-        let (mut xhat, mut inv) = (Vec::new(), Vec::new());
-        if let Some(nm) = &self.norm {
-            let d = nm.g.len();
-            let eps = LAYER_NORM_EPSILON as f32;
-            inv = vec![0.0; n];
-            xhat = vec![0.0; n * d];
-            for ((row, xh), iv) in x
-                .chunks_exact_mut(d)
-                .zip(xhat.chunks_exact_mut(d))
-                .zip(&mut inv)
-            {
-                let mean = lane_sum(row, |v| v) / d as f32;
-                let var = lane_sum(row, |v| (v - mean) * (v - mean)) / d as f32;
-                *iv = 1.0 / (var + eps).sqrt();
-                let s = *iv;
-                for ((v, h), (g, b)) in row
-                    .iter_mut()
-                    .zip(xh.iter_mut())
-                    .zip(nm.g.iter().zip(&nm.beta))
-                {
-                    *h = (*v - mean) * s;
-                    *v = *h * g + b;
-                }
+            if i + 1 == self.hidden.len() {
+                l.fill_bias(out);
+                mm_local(out, &x, false, &l.w, false, n, l.d_in, l.d_out, true);
+                relu.push(std::mem::take(&mut x));
+            } else {
+                let mut z = l.bias_rows(n);
+                mm_local(&mut z, &x, false, &l.w, false, n, l.d_in, l.d_out, true);
+                relu.push(std::mem::replace(&mut x, z));
             }
         }
-        out.copy_from_slice(&x[..out.len()]);
+        if self.hidden.is_empty() {
+            out.copy_from_slice(&x);
+        }
+        // a match, not a closure: the norm is inlined into this vectorised copy
+        let (xhat, inv) = match &self.norm {
+            Some(nm) => nm.forward_in_place(out),
+            None => Default::default(),
+        };
         *tape = BlockTape { relu, xhat, inv };
     }
 
-    /// Backward through [`HostMlp::forward_blocks`]: adds the hidden layers' and the norm's
-    /// gradients to `g` and returns the gradient of the first layer's pre-activation
-    /// (the caller owns the first layer's inputs). Each block's partial gradients are
-    /// summed in block order, so the result does not depend on the threads.
-    fn backward(&self, tape: &MlpTape, dy: Vec<f32>, g: &mut MlpGrad) -> Vec<f32> {
+    /// Backward through [`HostMlp::forward_blocks`]: from the output's gradient `dy`
+    /// (scratch afterwards) writes the gradient of the first layer's pre-activation into
+    /// `dpre` (`[rows, width]`; the caller owns the first layer's inputs) and adds the
+    /// hidden layers' and the norm's gradients to `g`.
+    fn backward(&self, tape: &MlpTape, dy: &mut [f32], dpre: &mut [f32], g: &mut MlpGrad) {
         let (w, d_out) = (self.width(), self.d_out());
-        let mut dpre = vec![0.0f32; tape.rows * w];
-        let partial: Vec<MlpGrad> = dy
-            .par_chunks(ROWS * d_out)
-            .zip(dpre.par_chunks_mut(ROWS * w))
-            .zip(&tape.blocks)
-            .map(|((dy, dpre), t)| {
+        let groups = groups(tape.blocks.len());
+        let dys = split_groups(dy, &groups, d_out);
+        let dpres = split_groups(dpre, &groups, w);
+        let partial: Vec<MlpGrad> = dys
+            .into_par_iter()
+            .zip(dpres)
+            .zip(&groups)
+            .map(|((dy, dpre), &(b0, _))| {
                 let mut pg = self.zeros_hidden();
-                let mut dz = dy.to_vec();
-                backward_block(self.simd, self, t, &mut dz, &mut pg);
-                dpre.copy_from_slice(&dz);
+                let mut scratch = Default::default();
+                let blocks = dy.chunks_mut(ROWS * d_out).zip(dpre.chunks_mut(ROWS * w));
+                for (k, (dz, dst)) in blocks.enumerate() {
+                    let t = &tape.blocks[b0 + k];
+                    backward_block(self.simd, self, t, dz, dst, &mut scratch, &mut pg);
+                }
                 pg
             })
             .collect();
         for pg in partial {
             g.add_hidden(pg);
         }
-        dpre
     }
 
     /// Zero gradients of the hidden layers and the norm (the first layer's stay empty).
@@ -422,48 +472,46 @@ impl HostMlp {
         g
     }
 
-    /// [`HostMlp::backward`] on one block of rows: `dz` holds the output's gradient and
-    /// ends as the first layer's pre-activation's.
+    /// [`HostMlp::backward`] on one block of rows: `dz` holds the output's gradient
+    /// (scratch afterwards), `dst` receives the first layer's pre-activation's; the
+    /// gradients between hidden layers pass through `scratch`.
     #[inline(always)]
-    fn backward_block(&self, t: &BlockTape, dz: &mut Vec<f32>, g: &mut MlpGrad) {
+    fn backward_block(
+        &self,
+        t: &BlockTape,
+        dz: &mut [f32],
+        dst: &mut [f32],
+        scratch: &mut [Vec<f32>; 2],
+        g: &mut MlpGrad,
+    ) {
         let n = dz.len() / self.d_out();
         if let (Some(nm), Some((dg, db))) = (&self.norm, g.norm.as_mut()) {
-            let d = nm.g.len();
-            for ((row, xh), &iv) in dz
-                .chunks_exact_mut(d)
-                .zip(t.xhat.chunks_exact(d))
-                .zip(&t.inv)
-            {
-                for ((a, r), x) in dg.iter_mut().zip(row.iter()).zip(xh) {
-                    *a += r * x;
-                }
-                if let Some(db) = db.as_mut() {
-                    add(db, row);
-                }
-                let m1 = lane_sum_pairs(row, &nm.g, |r, g| r * g) / d as f32;
-                let m2 = lane_sum_triples(row, &nm.g, xh) / d as f32;
-                for ((r, g), x) in row.iter_mut().zip(&nm.g).zip(xh) {
-                    *r = iv * (*r * g - m1 - x * m2);
-                }
-            }
+            nm.backward_in_place(dz, &t.xhat, &t.inv, dg, db.as_mut());
         }
-        for (i, l) in self.hidden.iter().enumerate().rev() {
-            let a = &t.relu[i];
-            let lg = &mut g.hidden[i];
-            mm_local(&mut lg.w, a, true, dz, false, l.d_in, n, l.d_out, true);
-            if let Some(db) = lg.b.as_mut() {
-                for row in dz.chunks_exact(l.d_out) {
-                    add(db, row);
-                }
+        let layers = self.hidden.len();
+        if layers == 0 {
+            dst.copy_from_slice(dz);
+            return;
+        }
+        // layer i reads the gradient of its output from dz (the last layer) or from the
+        // scratch buffer layer i + 1 wrote, and writes its input's into dst (layer 0) or
+        // into the other buffer
+        for i in (0..layers).rev() {
+            let (l, a, lg) = (&self.hidden[i], &t.relu[i], &mut g.hidden[i]);
+            let k = (layers - 1 - i) % 2;
+            let [b0, b1] = scratch;
+            let (own, other) = if k == 0 { (b0, &*b1) } else { (b1, &*b0) };
+            let src: &[f32] = if i + 1 == layers {
+                dz
+            } else {
+                &other[..n * l.d_out]
+            };
+            if i == 0 {
+                hidden_backward(l, a, src, dst, lg, n);
+            } else {
+                own.resize(n * l.d_in, 0.0);
+                hidden_backward(l, a, src, &mut own[..], lg, n);
             }
-            let mut da = vec![0.0f32; n * l.d_in];
-            mm_local(&mut da, dz, false, &l.w, true, n, l.d_out, l.d_in, false);
-            for (d, &a) in da.iter_mut().zip(a) {
-                if a <= 0.0 {
-                    *d = 0.0;
-                }
-            }
-            *dz = da;
         }
     }
 
@@ -516,13 +564,70 @@ impl HostMlp {
 
 simd_dispatch!(
     /// [`HostMlp::finish_block`] with the widest vectors the CPU has.
-    finish_block => HostMlp, finish_block(pre: &mut [f32], out: &mut [f32], tape: &mut BlockTape)
+    finish_block => HostMlp, finish_block(pre: Vec<f32>, out: &mut [f32], tape: &mut BlockTape)
 );
 
 simd_dispatch!(
     /// [`HostMlp::backward_block`] with the widest vectors the CPU has.
-    backward_block => HostMlp, backward_block(t: &BlockTape, dz: &mut Vec<f32>, g: &mut MlpGrad)
+    backward_block => HostMlp, backward_block(
+        t: &BlockTape,
+        dz: &mut [f32],
+        dst: &mut [f32],
+        scratch: &mut [Vec<f32>; 2],
+        g: &mut MlpGrad
+    )
 );
+
+/// Backward through one hidden layer `a -> a W + b` of a block of `n` rows followed by
+/// the ReLU that made `a`: from the output's gradient `dz` adds `a^T dz` and the column
+/// sums of `dz` to `lg`, and writes `(dz W^T) * [a > 0]` into `da`.
+#[inline(always)]
+fn hidden_backward(l: &Lin, a: &[f32], dz: &[f32], da: &mut [f32], lg: &mut LinGrad, n: usize) {
+    mm_local(&mut lg.w, a, true, dz, false, l.d_in, n, l.d_out, true);
+    if let Some(db) = lg.b.as_mut() {
+        for row in dz.chunks_exact(l.d_out) {
+            add(db, row);
+        }
+    }
+    mm_local(da, dz, false, &l.w, true, n, l.d_out, l.d_in, false);
+    for (d, &a) in da.iter_mut().zip(a) {
+        if a <= 0.0 {
+            *d = 0.0;
+        }
+    }
+}
+
+/// Parallel tasks of the backward pass: groups of consecutive blocks of [`ROWS`] rows,
+/// each task summing its blocks' parameter gradients into one partial gradient.
+const GROUPS: usize = 32;
+
+/// `[first block, end block)` of each of at most [`GROUPS`] groups of `blocks` blocks.
+/// The groups depend only on the number of rows, and their partial gradients are added in
+/// group order, so the gradients do not depend on the threads.
+fn groups(blocks: usize) -> Vec<(usize, usize)> {
+    let g = blocks.min(GROUPS);
+    (0..g)
+        .map(|i| (i * blocks / g, (i + 1) * blocks / g))
+        .collect()
+}
+
+/// The rows of row-major `data` (`width` columns) that each group of [`groups`] covers.
+fn split_groups<'a>(
+    mut data: &'a mut [f32],
+    groups: &[(usize, usize)],
+    width: usize,
+) -> Vec<&'a mut [f32]> {
+    let rows = data.len() / width;
+    groups
+        .iter()
+        .map(|&(b0, b1)| {
+            let n = (b1 * ROWS).min(rows) - b0 * ROWS;
+            let (head, tail) = std::mem::take(&mut data).split_at_mut(n * width);
+            data = tail;
+            head
+        })
+        .collect()
+}
 
 /// Edges grouped by an endpoint: `order[offsets[i]..offsets[i + 1]]` are node `i`'s.
 struct Groups {
@@ -551,14 +656,17 @@ impl Groups {
     /// `out[i, :] (+)= sum over node i's edges of x[e, :]`, columns `cols` wide, written
     /// at column `at` of rows `stride` wide.
     fn sum_into(&self, out: &mut [f32], stride: usize, at: usize, x: &[f32], cols: usize) {
-        out.par_chunks_mut(stride).enumerate().for_each(|(i, row)| {
-            let dst = &mut row[at..at + cols];
-            for &e in &self.order[self.offsets[i]..self.offsets[i + 1]] {
-                for (d, v) in dst.iter_mut().zip(&x[e * cols..(e + 1) * cols]) {
-                    *d += v;
+        out.par_chunks_mut(NODE_ROWS * stride)
+            .enumerate()
+            .for_each(|(k, rows)| {
+                for (j, row) in rows.chunks_exact_mut(stride).enumerate() {
+                    let i = k * NODE_ROWS + j;
+                    let dst = &mut row[at..at + cols];
+                    for &e in &self.order[self.offsets[i]..self.offsets[i + 1]] {
+                        add(dst, &x[e * cols..(e + 1) * cols]);
+                    }
                 }
-            }
-        });
+            });
     }
 }
 
@@ -605,7 +713,7 @@ impl HostLayer {
         mm(&mut p, h, false, &self.sr, false, n_node, lat, 2 * w, false);
         let edge = &self.edge;
         let (m, edge_tape) = edge.forward_blocks(n_edge, |r0, n, pre| {
-            edge.first_block(0, &e[r0 * lat..(r0 + n) * lat], n, pre, false);
+            edge.first_block(0, &e[r0 * lat..(r0 + n) * lat], n, pre);
             for (t, row) in pre.chunks_exact_mut(w).enumerate() {
                 let (ps, pr) = (senders[r0 + t] * 2 * w, receivers[r0 + t] * 2 * w + w);
                 for ((o, a), b) in row.iter_mut().zip(&p[ps..ps + w]).zip(&p[pr..pr + w]) {
@@ -617,8 +725,8 @@ impl HostLayer {
         by_receiver.sum_into(&mut agg, lat, 0, &m, lat);
         let node = &self.node;
         let (u, node_tape) = node.forward_blocks(n_node, |r0, n, pre| {
-            node.first_block(0, &h[r0 * lat..(r0 + n) * lat], n, pre, false);
-            node.first_block(1, &agg[r0 * lat..(r0 + n) * lat], n, pre, true);
+            node.first_block(0, &h[r0 * lat..(r0 + n) * lat], n, pre);
+            node.first_block(1, &agg[r0 * lat..(r0 + n) * lat], n, pre);
         });
         // the residuals into new arrays; the tape takes the inputs (no copies)
         let h_in = std::mem::replace(h, residual(h, &u));
@@ -640,85 +748,95 @@ impl HostLayer {
 impl HostLayer {
     /// Backward through [`HostLayer::forward`]: `dh` and `de` hold the gradients of the
     /// step's outputs and end as those of its inputs; the parameter gradients are added to
-    /// `g`.
+    /// `g`. The whole-array intermediates live in `buf`, reused by every step.
     fn backward(
         &self,
         st: &StepTape,
         tape: &Tape,
         (dh, de): (&mut Vec<f32>, &mut Vec<f32>),
         g: LayerGrads<'_>,
+        buf: &mut Buffers,
         lat: usize,
     ) {
         let (n_node, n_edge) = (dh.len() / lat, tape.senders.len());
         // node update h' = h + node_mlp([h, agg])
-        let dnpre = self.node.backward(&st.node, dh.clone(), g.node);
-        self.node
-            .first_layer_grads(0, &st.h, &dnpre, n_node, g.node);
-        self.node
-            .first_layer_grads(1, &st.agg, &dnpre, n_node, g.node);
-        let (uh, ua) = (&self.node.input[0], &self.node.input[1]);
-        mm(dh, &dnpre, false, &uh.w, true, n_node, uh.d_out, lat, true);
-        let mut dagg = vec![0.0f32; n_node * lat];
+        let node = &self.node;
+        buf.dy.clear();
+        buf.dy.extend_from_slice(dh);
+        let dnpre = sized(&mut buf.dnpre, n_node * node.width());
+        node.backward(&st.node, &mut buf.dy, dnpre, g.node);
+        node.first_layer_grads(0, &st.h, dnpre, n_node, g.node);
+        node.first_layer_grads(1, &st.agg, dnpre, n_node, g.node);
+        let (uh, ua) = (&node.input[0], &node.input[1]);
+        mm(dh, dnpre, false, &uh.w, true, n_node, uh.d_out, lat, true);
+        let dagg = sized(&mut buf.dagg, n_node * lat);
         mm(
-            &mut dagg, &dnpre, false, &ua.w, true, n_node, ua.d_out, lat, false,
+            dagg, dnpre, false, &ua.w, true, n_node, ua.d_out, lat, false,
         );
         // messages (the aggregation and the edge residual e' = e + m) and the edge MLP,
         // block by block
         let w = self.edge.width();
-        let dpre = self.edge_backward(st, tape, &dagg, de, g.edge, lat);
-        debug_assert_eq!(dpre.len(), n_edge * w);
+        let dpre = sized(&mut buf.dpre, n_edge * w);
+        self.edge_backward(st, tape, dagg, de, dpre, g.edge, lat);
         // the projections P = h [W_s | W_r], gathered by sender and receiver
-        let mut dp = vec![0.0f32; n_node * 2 * w];
-        tape.by_sender.sum_into(&mut dp, 2 * w, 0, &dpre, w);
-        tape.by_receiver.sum_into(&mut dp, 2 * w, w, &dpre, w);
-        mm(g.sr, &st.h, true, &dp, false, lat, n_node, 2 * w, true);
-        mm(dh, &dp, false, &self.sr, true, n_node, 2 * w, lat, true);
+        buf.dp.clear();
+        buf.dp.resize(n_node * 2 * w, 0.0);
+        tape.by_sender.sum_into(&mut buf.dp, 2 * w, 0, dpre, w);
+        tape.by_receiver.sum_into(&mut buf.dp, 2 * w, w, dpre, w);
+        mm(g.sr, &st.h, true, &buf.dp, false, lat, n_node, 2 * w, true);
+        mm(dh, &buf.dp, false, &self.sr, true, n_node, 2 * w, lat, true);
     }
-}
 
-impl HostLayer {
-    /// Backward through the messages of [`HostLayer::forward`], one block of [`ROWS`] edges
-    /// per task, each in cache from its gradient to its weights' partial gradients:
-    /// `dm = de + dagg[receiver]` (the edge residual and the aggregation), the edge MLP's
-    /// hidden layers and norm, then its first layer's `e` block (`dW_e += e^T dpre`,
-    /// `db += sum dpre`, and `de += dpre W_e^T` in place). Returns `dpre` `[n_edge, width]`
-    /// for the sender and receiver projections. Partial gradients are summed in block
-    /// order, so the result does not depend on the threads.
+    /// Backward through the messages of [`HostLayer::forward`], in groups of blocks of
+    /// [`ROWS`] edges, each block in cache from its gradient to its weights' partial
+    /// gradients: `dm = de + dagg[receiver]` (the edge residual and the aggregation), the
+    /// edge MLP's hidden layers and norm, then its first layer's `e` block (`dW_e += e^T
+    /// dpre`, `db += sum dpre`, and `de += dpre W_e^T` in place). Writes `dpre` `[n_edge,
+    /// width]` for the sender and receiver projections. Partial gradients are summed in
+    /// group order, so the result does not depend on the threads.
+    #[allow(clippy::too_many_arguments)]
     fn edge_backward(
         &self,
         st: &StepTape,
         tape: &Tape,
         dagg: &[f32],
         de: &mut [f32],
+        dpre: &mut [f32],
         g: &mut MlpGrad,
         lat: usize,
-    ) -> Vec<f32> {
+    ) {
         let edge = &self.edge;
         let (w, we) = (edge.width(), &edge.input[0]);
-        let mut dpre = vec![0.0f32; st.edge.rows * w];
-        let partial: Vec<(MlpGrad, LinGrad)> = de
-            .par_chunks_mut(ROWS * lat)
-            .zip(dpre.par_chunks_mut(ROWS * w))
-            .zip(&st.edge.blocks)
-            .enumerate()
-            .map(|(k, ((de, dpre), t))| {
-                let (r0, n) = (k * ROWS, de.len() / lat);
-                let mut dz = de.to_vec();
-                for (row, &r) in dz.chunks_exact_mut(lat).zip(&tape.receivers[r0..r0 + n]) {
-                    add(row, &dagg[r * lat..(r + 1) * lat]);
-                }
+        let groups = groups(st.edge.blocks.len());
+        let des = split_groups(de, &groups, lat);
+        let dpres = split_groups(dpre, &groups, w);
+        let partial: Vec<(MlpGrad, LinGrad)> = des
+            .into_par_iter()
+            .zip(dpres)
+            .zip(&groups)
+            .map(|((de, dpre), &(b0, _))| {
                 let mut pg = edge.zeros_hidden();
-                backward_block(edge.simd, edge, t, &mut dz, &mut pg);
                 let mut lg = LinGrad::zeros(we);
-                let e = &st.e[r0 * lat..(r0 + n) * lat];
-                mm_local(&mut lg.w, e, true, &dz, false, lat, n, w, true);
-                if let Some(db) = lg.b.as_mut() {
-                    for row in dz.chunks_exact(w) {
-                        add(db, row);
+                let (mut dz, mut scratch) = (Vec::new(), Default::default());
+                let blocks = de.chunks_mut(ROWS * lat).zip(dpre.chunks_mut(ROWS * w));
+                for (k, (de, dpre)) in blocks.enumerate() {
+                    let (r0, n) = ((b0 + k) * ROWS, de.len() / lat);
+                    dz.clear();
+                    for (row, &r) in de.chunks_exact(lat).zip(&tape.receivers[r0..r0 + n]) {
+                        let agg = &dagg[r * lat..(r + 1) * lat];
+                        dz.extend(row.iter().zip(agg).map(|(a, b)| a + b));
                     }
+                    let t = &st.edge.blocks[b0 + k];
+                    backward_block(edge.simd, edge, t, &mut dz, dpre, &mut scratch, &mut pg);
+                    let e = &st.e[r0 * lat..(r0 + n) * lat];
+                    mm_local(&mut lg.w, e, true, dpre, false, lat, n, w, true);
+                    if let Some(db) = lg.b.as_mut() {
+                        for row in dpre.chunks_exact(w) {
+                            add(db, row);
+                        }
+                    }
+                    mm_local(de, dpre, false, &we.w, true, n, w, lat, true);
                 }
-                mm_local(de, &dz, false, &we.w, true, n, w, lat, true);
-                dpre.copy_from_slice(&dz);
                 (pg, lg)
             })
             .collect();
@@ -726,8 +844,29 @@ impl HostLayer {
             g.add_hidden(pg);
             g.input[0].add(&lg);
         }
-        dpre
     }
+}
+
+/// The whole-array intermediates of [`HostLayer::backward`], allocated once per backward
+/// pass: every step overwrites them.
+#[derive(Default)]
+struct Buffers {
+    /// The node MLP's output gradient (scratch).
+    dy: Vec<f32>,
+    /// The node MLP's first-layer pre-activation gradient, `[n_node, width]`.
+    dnpre: Vec<f32>,
+    /// The aggregate's gradient, `[n_node, latent]`.
+    dagg: Vec<f32>,
+    /// The edge MLP's first-layer pre-activation gradient, `[n_edge, width]`.
+    dpre: Vec<f32>,
+    /// The projections' gradient, `[n_node, 2 width]`.
+    dp: Vec<f32>,
+}
+
+/// `v` at length `len`, its old values left in place (the caller overwrites them).
+fn sized(v: &mut Vec<f32>, len: usize) -> &mut [f32] {
+    v.resize(len, 0.0);
+    &mut v[..]
 }
 
 /// `x + d` as a new array, in parallel.
@@ -836,7 +975,7 @@ impl HostGns {
         let encode = |mlp: &HostMlp, x: &[f32], rows: usize| {
             let f = mlp.input[0].d_in;
             mlp.forward_blocks(rows, |r0, n, pre| {
-                mlp.first_block(0, &x[r0 * f..(r0 + n) * f], n, pre, false);
+                mlp.first_block(0, &x[r0 * f..(r0 + n) * f], n, pre);
             })
         };
         let (mut h, node_encoder) = encode(&self.node_encoder, nodes, n_node);
@@ -878,6 +1017,7 @@ impl HostGns {
             .collect();
         let mut dh = dh.to_vec();
         let mut de = vec![0.0f32; n_edge * lat];
+        let mut buf = Buffers::default();
         let schedule: Vec<usize> = self.schedule().collect();
         for (i, &l) in schedule.iter().enumerate().rev() {
             let (eg, ng, dsr) = &mut grads[l];
@@ -886,19 +1026,24 @@ impl HostGns {
                 node: ng,
                 sr: dsr,
             };
-            self.layers[l].backward(&tape.steps[i], tape, (&mut dh, &mut de), g, lat);
+            let step = &tape.steps[i];
+            self.layers[l].backward(step, tape, (&mut dh, &mut de), g, &mut buf, lat);
         }
         let mut out = Vec::new();
         // the encoders: only their parameters' gradients are needed
         let mut g = self.node_encoder.zeros();
-        let dpre = self.node_encoder.backward(&tape.node_encoder, dh, &mut g);
+        let dpre = sized(&mut buf.dnpre, n_node * self.node_encoder.width());
         self.node_encoder
-            .first_layer_grads(0, &tape.nodes, &dpre, n_node, &mut g);
+            .backward(&tape.node_encoder, &mut dh, dpre, &mut g);
+        self.node_encoder
+            .first_layer_grads(0, &tape.nodes, dpre, n_node, &mut g);
         self.node_encoder.collect(g, &mut out);
         let mut g = self.edge_encoder.zeros();
-        let dpre = self.edge_encoder.backward(&tape.edge_encoder, de, &mut g);
+        let dpre = sized(&mut buf.dpre, n_edge * self.edge_encoder.width());
         self.edge_encoder
-            .first_layer_grads(0, &tape.edges, &dpre, n_edge, &mut g);
+            .backward(&tape.edge_encoder, &mut de, dpre, &mut g);
+        self.edge_encoder
+            .first_layer_grads(0, &tape.edges, dpre, n_edge, &mut g);
         self.edge_encoder.collect(g, &mut out);
         for (layer, (mut eg, ng, dsr)) in self.layers.iter().zip(grads) {
             // split d[W_s | W_r] back into the two blocks
@@ -928,11 +1073,9 @@ mod tests {
     /// Burn's gradient of every parameter against the host backward pass, for
     /// `loss = sum(mean * r)` (a random linear functional of the decoder's output, so
     /// every latent gets a gradient of its own).
-    fn compare(mode: WeightMode, seed: u64) -> f32 {
+    fn compare(mode: WeightMode, seed: u64, (n, e): (usize, usize)) -> f32 {
         let device = Device::flex().autodiff();
-        // more rows than one block of ROWS (256) on both nodes and edges, with a partial
-        // last block, so the per-block partial gradients and their sums are exercised
-        let (n, e, f_node, f_edge) = (300, 700, 7, 3);
+        let (f_node, f_edge) = (7, 3);
         let graph = RandomGraph::new(n, e, f_node, f_edge, seed, &device);
         let config = GnsConfig {
             latent: 16,
@@ -1002,12 +1145,65 @@ mod tests {
         .into_iter()
         .enumerate()
         {
-            let worst = compare(mode, 10 * k as u64 + 1);
+            // more rows than one block of ROWS (256) on both nodes and edges, with a
+            // partial last block, so the per-block partial gradients and their sums are
+            // exercised
+            let worst = compare(mode, 10 * k as u64 + 1, (300, 700));
             // measured 5.7e-7 to 1.1e-6
             assert!(
                 worst < 1e-4,
                 "{mode:?}: worst relative gradient error {worst}"
             );
+        }
+    }
+
+    #[test]
+    fn host_gradients_match_burns_autodiff_when_groups_hold_several_blocks() {
+        // 8,700 edges: 34 blocks of ROWS in GROUPS = 32 groups, two of them of two blocks,
+        // the last block partial
+        let mode = WeightMode::Independent { layers: 2 };
+        let worst = compare(mode, 5, (1000, 8700));
+        // measured 3.2e-6
+        assert!(worst < 1e-4, "worst relative gradient error {worst}");
+    }
+
+    #[test]
+    fn host_gradients_are_bitwise_the_same_on_one_and_two_threads() {
+        let device = Device::flex();
+        let (n, e, f_node, f_edge) = (600, 9000, 5, 3);
+        let graph = RandomGraph::new(n, e, f_node, f_edge, 3, &device);
+        let config = GnsConfig {
+            latent: 16,
+            hidden_layers: 2,
+            processor: WeightMode::Independent { layers: 2 },
+            decoder: DecoderKind::Mean,
+        };
+        let model = randomize(config.init(f_node, f_edge, 2, &device), 4, None);
+        let net = HostGns::new(&model);
+        let idx = |v: &[i64]| v.iter().map(|&i| i as i32).collect::<Vec<_>>();
+        let (nodes, edges) = (host(graph.nodes.clone()), host(graph.edges.clone()));
+        let (senders, receivers) = (idx(&graph.senders_host), idx(&graph.receivers_host));
+        let dh = host(random_matrix(n, net.latent(), 5, &device));
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a thread pool");
+            pool.install(|| {
+                let (h, tape) = net.forward(&nodes, &edges, &senders, &receivers);
+                let grads: Vec<Vec<f32>> = net
+                    .backward(&tape, &dh)
+                    .into_iter()
+                    .map(|g| g.values)
+                    .collect();
+                (h, grads)
+            })
+        };
+        let (one, two) = (run(1), run(2));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&one.0), bits(&two.0), "latents");
+        for (k, (a, b)) in one.1.iter().zip(&two.1).enumerate() {
+            assert_eq!(bits(a), bits(b), "gradient {k}");
         }
     }
 }
