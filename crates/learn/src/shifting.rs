@@ -14,9 +14,16 @@
 //! `A` the strength, and each shift capped at `max_shift · dx`. The sum is antisymmetric in
 //! each pair, so an uncapped shift of an all-fluid set leaves its centroid in place, and a
 //! regular lattice is a fixed point. Non-fluid particles (type ≠
-//! [`FLUID_TYPE`](crate::shifting::FLUID_TYPE)) push but do not move. Shifted positions
-//! enter the next step's velocity history, as the transport velocity does in the training
-//! data (the truth's particles do not follow the fluid velocity either).
+//! [`FLUID_TYPE`](crate::shifting::FLUID_TYPE)) push but do not move.
+//!
+//! A learned simulator reads its velocities from the position history, so a shift is also
+//! a velocity change unless the history moves with it. By default shifted positions enter
+//! the next step's velocity history, as the transport velocity does in the training data
+//! (the truth's particles do not follow the fluid velocity either); with `keep_velocity`
+//! every frame of the history moves with its particle's shift
+//! ([`ParticleShifting::apply_with_history`]), so the positions change and the velocities
+//! do not, as in SPH's own shifting (Lind et al. move the particles, not the velocity
+//! field's values).
 
 use mrflow_graphs::{PeriodicBox, Radius, SearchMethod, search};
 use serde::{Deserialize, Serialize};
@@ -38,6 +45,9 @@ pub struct ParticleShifting {
     pub iterations: usize,
     /// Largest shift of one iteration, in units of `dx`.
     pub max_shift: f64,
+    /// Move the velocity history with the shift (module docs; default `false`).
+    #[serde(default)]
+    pub keep_velocity: bool,
 }
 
 impl ParticleShifting {
@@ -47,6 +57,7 @@ impl ParticleShifting {
             strength,
             iterations: 1,
             max_shift: 0.1,
+            keep_velocity: false,
         }
     }
 
@@ -151,6 +162,56 @@ impl ParticleShifting {
         }
         Ok(largest)
     }
+
+    /// [`ParticleShifting::apply`] to `positions`, and every frame of `history` (`[t, n,
+    /// dim]`, the frames before `positions`) moved by its particle's shift as well (the
+    /// minimum image of the change, each frame wrapped into `bx`): the differences between
+    /// consecutive frames, which the next step reads as velocities, stay as they were.
+    ///
+    /// # Errors
+    /// As [`ParticleShifting::apply`], or a history that is not whole frames of the
+    /// particles.
+    pub fn apply_with_history(
+        &self,
+        positions: &mut [f32],
+        history: &mut [f32],
+        particle_type: &[i32],
+        dx: f64,
+        bx: &PeriodicBox,
+    ) -> Result<f64, LearnError> {
+        let (dim, n) = (bx.dim(), particle_type.len());
+        if history.is_empty() || history.len() % (n * dim).max(1) != 0 {
+            return Err(LearnError::Request(format!(
+                "particle shifting: a history of {} coordinates is not whole frames of {n} \
+                 particles in {dim}D",
+                history.len()
+            )));
+        }
+        let before = positions.to_vec();
+        let largest = self.apply(positions, particle_type, dx, bx)?;
+        let point = |v: &[f32]| v.iter().map(|&c| f64::from(c)).collect::<Vec<f64>>();
+        let mut d = vec![0.0; dim];
+        for i in 0..n {
+            let r = i * dim..(i + 1) * dim;
+            bx.displacement(
+                &point(&positions[r.clone()]),
+                &point(&before[r.clone()]),
+                &mut d,
+            );
+            if d.iter().all(|&c| c == 0.0) {
+                continue;
+            }
+            for frame in history.chunks_exact_mut(n * dim) {
+                let mut p = point(&frame[r.clone()]);
+                p.iter_mut().zip(&d).for_each(|(c, s)| *c += s);
+                bx.wrap(&mut p);
+                for (o, c) in frame[r.clone()].iter_mut().zip(&p) {
+                    *o = *c as f32;
+                }
+            }
+        }
+        Ok(largest)
+    }
 }
 
 #[cfg(test)]
@@ -200,6 +261,7 @@ mod tests {
             strength: 1.0,
             iterations: 3,
             max_shift: 0.5,
+            keep_velocity: false,
         };
         let largest = s.apply(&mut x, &[0; 400], 0.05, &bx).expect("shift");
         let moved = x
@@ -236,6 +298,7 @@ mod tests {
             strength: 0.1,
             iterations: 5,
             max_shift: 10.0,
+            keep_velocity: false,
         };
         s.apply(&mut x, &[0; 400], dx, &bx).expect("shift");
         let mut sum = [0.0f64; 2];
@@ -274,6 +337,61 @@ mod tests {
     }
 
     #[test]
+    fn the_history_moves_with_the_shift_and_keeps_its_velocities() {
+        // a jittered lattice moving uniformly across the periodic seam, three frames of
+        // history: shifted with the history, the positions are those of the plain shift
+        // and every frame-to-frame difference is unchanged
+        let bx = unit_box();
+        let dx = 0.05;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let last: Vec<f32> = lattice(20)
+            .into_iter()
+            .map(|c| c + 0.3 * dx as f32 * (2.0 * rng.random::<f32>() - 1.0))
+            .collect();
+        let frame = |k: f32| -> Vec<f32> {
+            last.iter()
+                .enumerate()
+                .map(|(j, &c)| (c - k * if j % 2 == 0 { 0.013 } else { -0.007 }).rem_euclid(1.0))
+                .collect()
+        };
+        let mut history: Vec<f32> = [3.0, 2.0, 1.0].iter().flat_map(|&k| frame(k)).collect();
+        let mut x = last.clone();
+        let s = ParticleShifting::new(0.3);
+        let velocities = |h: &[f32], x: &[f32]| -> Vec<f64> {
+            let frames: Vec<&[f32]> = h.chunks(800).chain([x]).collect();
+            frames
+                .windows(2)
+                .flat_map(|w| {
+                    w[1].iter().zip(w[0]).map(|(a, b)| {
+                        let d = f64::from(*a) - f64::from(*b);
+                        d - d.round()
+                    })
+                })
+                .collect()
+        };
+        let (v_before, mut plain) = (velocities(&history, &x), x.clone());
+        s.apply(&mut plain, &[0; 400], dx, &bx).expect("shift");
+        let largest = s
+            .apply_with_history(&mut x, &mut history, &[0; 400], dx, &bx)
+            .expect("shift");
+        assert!(largest > 1e-3, "the shift did nothing: {largest}");
+        assert_eq!(x, plain);
+        let v_after = velocities(&history, &x);
+        let worst = v_before
+            .iter()
+            .zip(&v_after)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f64, f64::max);
+        // f32 positions near 1: rounding of 6e-8 per coordinate
+        assert!(worst < 5e-7, "velocities changed by {worst}");
+        let e = s
+            .apply_with_history(&mut x, &mut history[..5], &[0; 400], dx, &bx)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not whole frames"), "{e}");
+    }
+
+    #[test]
     fn the_cap_and_non_fluid_particles_hold() {
         let bx = unit_box();
         let dx = 0.05;
@@ -282,6 +400,7 @@ mod tests {
             strength: 100.0,
             iterations: 1,
             max_shift: 0.1,
+            keep_velocity: false,
         };
         s.apply(&mut x, &[0, 1], dx, &bx).expect("shift");
         // the wall particle (type 1) stays; the fluid one moves away by the cap, 0.1 dx

@@ -72,6 +72,10 @@ struct Args {
     /// Largest shift of one iteration in units of dx (with --shift-strength)
     #[arg(long, default_value_t = 0.1)]
     shift_max: f64,
+    /// Move the velocity history with each shift, so that shifting changes positions and
+    /// not velocities (with --shift-strength; default: the shift enters the velocities)
+    #[arg(long)]
+    shift_keep_velocity: bool,
     /// No pictures and no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -107,6 +111,7 @@ fn main() -> Result<()> {
             strength,
             iterations: args.shift_iterations,
             max_shift: args.shift_max,
+            keep_velocity: args.shift_keep_velocity,
         }),
     };
     let mut bar = styled_bar(false, 0, "windows");
