@@ -16,16 +16,16 @@
 //! regular lattice is a fixed point. Non-fluid particles (type ≠
 //! [`FLUID_TYPE`](crate::shifting::FLUID_TYPE)) push but do not move.
 //!
-//! A learned simulator reads its velocities from the position history, so a shift is also
-//! a velocity change unless the history moves with it. By default shifted positions enter
-//! the next step's velocity history, as the transport velocity does in the training data
-//! (the truth's particles do not follow the fluid velocity either); with `keep_velocity`
-//! every frame of the history moves with its particle's shift
-//! ([`ParticleShifting::apply_with_history`]), so the positions change and the velocities
-//! do not, as in SPH's own shifting (Lind et al. move the particles, not the velocity
-//! field's values).
+//! A learned simulator reads its velocities from the position history, so what a shift
+//! does to them is a choice ([`ShiftVelocity`]): by default shifted positions enter the
+//! next step's velocity history, as the transport velocity does in the training data (the
+//! truth's particles do not follow the fluid velocity either); `kept` moves every frame of
+//! the history with its particle's shift, so positions change and velocities do not;
+//! `interpolated` also gives each shifted particle the flow's velocity at its new position,
+//! `v + (δ·∇) v`, Lind et al.'s correction, with `∇v` the SPH gradient of the velocities
+//! over the shift's kernel neighbours, `∇v_i = Σ_j V (v_j − v_i) ⊗ ∇_i W_ij`.
 
-use mrflow_graphs::{PeriodicBox, Radius, SearchMethod, search};
+use mrflow_graphs::{NeighborList, PeriodicBox, Radius, SearchMethod, search};
 use serde::{Deserialize, Serialize};
 
 use crate::error::LearnError;
@@ -45,9 +45,46 @@ pub struct ParticleShifting {
     pub iterations: usize,
     /// Largest shift of one iteration, in units of `dx`.
     pub max_shift: f64,
-    /// Move the velocity history with the shift (module docs; default `false`).
+    /// What the shift does to the velocity history (module docs; default `shifted`).
     #[serde(default)]
-    pub keep_velocity: bool,
+    pub velocity: ShiftVelocity,
+}
+
+/// What a shift does to the velocities a learned simulator reads from its position history.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShiftVelocity {
+    /// The history stays: a shift of `δ` is a velocity change of `δ` per step.
+    #[default]
+    Shifted,
+    /// The history moves with the shift: positions change, velocities do not.
+    Kept,
+    /// The history moves with the shift, and each velocity becomes `v + (δ·∇) v`.
+    Interpolated,
+}
+
+/// The Wendland C2 kernel of the shift for particle spacing `dx` in `dim` dimensions: its
+/// smoothing length `h` and `5 α / h²`, where `∇_i W = −5 α / h² (1 − q/2)³ (x_i − x_j)`
+/// for `q = r / h < 2`.
+fn kernel(dx: f64, dim: usize) -> (f64, f64) {
+    let h = SMOOTHING_PER_DX * dx;
+    let alpha = match dim {
+        2 => 7.0 / (4.0 * std::f64::consts::PI * h * h),
+        _ => 21.0 / (16.0 * std::f64::consts::PI * h * h * h),
+    };
+    (h, 5.0 * alpha / (h * h))
+}
+
+/// The neighbours of every point of `x` within the shift kernel's support `2h`.
+fn neighbours(x: &[f64], h: f64, bx: &PeriodicBox) -> Result<NeighborList, LearnError> {
+    search(
+        x,
+        Radius::Uniform(2.0 * h),
+        bx,
+        SearchMethod::CellList,
+        false,
+    )
+    .map_err(|e| LearnError::Request(format!("particle shifting: {e}")))
 }
 
 impl ParticleShifting {
@@ -57,7 +94,7 @@ impl ParticleShifting {
             strength,
             iterations: 1,
             max_shift: 0.1,
-            keep_velocity: false,
+            velocity: ShiftVelocity::Shifted,
         }
     }
 
@@ -107,26 +144,14 @@ impl ParticleShifting {
                 positions.len()
             )));
         }
-        let h = SMOOTHING_PER_DX * dx;
-        // `∇_i W = −5 α / h² (1 − q/2)³ (x_i − x_j)` for `q = r/h < 2` (Wendland C2)
-        let alpha = match dim {
-            2 => 7.0 / (4.0 * std::f64::consts::PI * h * h),
-            _ => 21.0 / (16.0 * std::f64::consts::PI * h * h * h),
-        };
-        let coeff = self.strength * dx * dx * dx.powi(dim as i32) * 5.0 * alpha / (h * h);
+        let (h, grad) = kernel(dx, dim);
+        let coeff = self.strength * dx * dx * dx.powi(dim as i32) * grad;
         let cap = self.max_shift * dx;
         let mut x: Vec<f64> = positions.iter().map(|&p| f64::from(p)).collect();
         let mut largest = 0.0f64;
         let (mut d, mut shift) = (vec![0.0; dim], vec![0.0; n * dim]);
         for _ in 0..self.iterations {
-            let list = search(
-                &x,
-                Radius::Uniform(2.0 * h),
-                bx,
-                SearchMethod::CellList,
-                false,
-            )
-            .map_err(|e| LearnError::Request(format!("particle shifting: {e}")))?;
+            let list = neighbours(&x, h, bx)?;
             shift.fill(0.0);
             largest = 0.0;
             for i in (0..n).filter(|&i| particle_type[i] == FLUID_TYPE) {
@@ -163,10 +188,13 @@ impl ParticleShifting {
         Ok(largest)
     }
 
-    /// [`ParticleShifting::apply`] to `positions`, and every frame of `history` (`[t, n,
-    /// dim]`, the frames before `positions`) moved by its particle's shift as well (the
-    /// minimum image of the change, each frame wrapped into `bx`): the differences between
-    /// consecutive frames, which the next step reads as velocities, stay as they were.
+    /// [`ParticleShifting::apply`] to `positions`, the frames of `history` (`[t, n, dim]`,
+    /// the frames before `positions`) changed as [`ParticleShifting::velocity`] says:
+    /// untouched (`shifted`), each moved by its particle's shift (`kept`: the differences
+    /// between consecutive frames, which the next step reads as velocities, stay as they
+    /// were), or moved so that every one of those differences becomes `v + (δ·∇) v`
+    /// (`interpolated`, with `v` the latest and `∇v` measured on the unshifted positions).
+    /// Changed frames are wrapped into `bx`.
     ///
     /// # Errors
     /// As [`ParticleShifting::apply`], or a history that is not whole frames of the
@@ -180,32 +208,74 @@ impl ParticleShifting {
         bx: &PeriodicBox,
     ) -> Result<f64, LearnError> {
         let (dim, n) = (bx.dim(), particle_type.len());
-        if history.is_empty() || history.len() % (n * dim).max(1) != 0 {
+        if history.is_empty() || !history.len().is_multiple_of((n * dim).max(1)) {
             return Err(LearnError::Request(format!(
                 "particle shifting: a history of {} coordinates is not whole frames of {n} \
                  particles in {dim}D",
                 history.len()
             )));
         }
-        let before = positions.to_vec();
+        if self.velocity == ShiftVelocity::Shifted {
+            return self.apply(positions, particle_type, dx, bx);
+        }
+        let before: Vec<f64> = positions.iter().map(|&c| f64::from(c)).collect();
         let largest = self.apply(positions, particle_type, dx, bx)?;
-        let point = |v: &[f32]| v.iter().map(|&c| f64::from(c)).collect::<Vec<f64>>();
-        let mut d = vec![0.0; dim];
-        for i in 0..n {
-            let r = i * dim..(i + 1) * dim;
-            bx.displacement(
-                &point(&positions[r.clone()]),
-                &point(&before[r.clone()]),
-                &mut d,
-            );
-            if d.iter().all(|&c| c == 0.0) {
-                continue;
+        let after: Vec<f64> = positions.iter().map(|&c| f64::from(c)).collect();
+        let at = |v: &[f64], i: usize| v[i * dim..(i + 1) * dim].to_vec();
+        // each particle's shift, the minimum image of its change
+        let mut shift = vec![0.0; n * dim];
+        for (i, s) in shift.chunks_exact_mut(dim).enumerate() {
+            bx.displacement(&at(&after, i), &at(&before, i), s);
+        }
+        // the velocity correction (δ·∇) v per step, from the latest velocities
+        let mut dv = vec![0.0; n * dim];
+        if self.velocity == ShiftVelocity::Interpolated {
+            let last = &history[history.len() - n * dim..];
+            let last: Vec<f64> = last.iter().map(|&c| f64::from(c)).collect();
+            let mut v = vec![0.0; n * dim];
+            for (i, vi) in v.chunks_exact_mut(dim).enumerate() {
+                bx.displacement(&at(&before, i), &at(&last, i), vi);
             }
-            for frame in history.chunks_exact_mut(n * dim) {
-                let mut p = point(&frame[r.clone()]);
-                p.iter_mut().zip(&d).for_each(|(c, s)| *c += s);
+            let (h, grad) = kernel(dx, dim);
+            let volume = dx.powi(dim as i32);
+            let list = neighbours(&before, h, bx)?;
+            let mut d = vec![0.0; dim];
+            for i in 0..n {
+                let si = &shift[i * dim..(i + 1) * dim];
+                if si.iter().all(|&c| c == 0.0) {
+                    continue;
+                }
+                for &j in list.senders_of(i) {
+                    let j = j as usize;
+                    bx.displacement(&at(&before, i), &at(&before, j), &mut d);
+                    let q = d.iter().map(|c| c * c).sum::<f64>().sqrt() / h;
+                    // V (∇_i W_ij · δ_i)
+                    let w = -volume
+                        * grad
+                        * (1.0 - 0.5 * q).max(0.0).powi(3)
+                        * d.iter().zip(si).map(|(a, b)| a * b).sum::<f64>();
+                    for a in 0..dim {
+                        dv[i * dim + a] += w * (v[j * dim + a] - v[i * dim + a]);
+                    }
+                }
+            }
+        }
+        // the frame `m` steps before `positions` moves by `δ − m (δ·∇) v`
+        let frames = history.len() / (n * dim);
+        let mut p = vec![0.0; dim];
+        for (k, frame) in history.chunks_exact_mut(n * dim).enumerate() {
+            let m = (frames - k) as f64;
+            for i in 0..n {
+                let r = i * dim..(i + 1) * dim;
+                if shift[r.clone()].iter().all(|&c| c == 0.0) {
+                    continue;
+                }
+                for (a, c) in p.iter_mut().enumerate() {
+                    let q = i * dim + a;
+                    *c = f64::from(frame[q]) + shift[q] - m * dv[q];
+                }
                 bx.wrap(&mut p);
-                for (o, c) in frame[r.clone()].iter_mut().zip(&p) {
+                for (o, c) in frame[r].iter_mut().zip(&p) {
                     *o = *c as f32;
                 }
             }
@@ -261,7 +331,7 @@ mod tests {
             strength: 1.0,
             iterations: 3,
             max_shift: 0.5,
-            keep_velocity: false,
+            velocity: ShiftVelocity::Shifted,
         };
         let largest = s.apply(&mut x, &[0; 400], 0.05, &bx).expect("shift");
         let moved = x
@@ -298,7 +368,7 @@ mod tests {
             strength: 0.1,
             iterations: 5,
             max_shift: 10.0,
-            keep_velocity: false,
+            velocity: ShiftVelocity::Shifted,
         };
         s.apply(&mut x, &[0; 400], dx, &bx).expect("shift");
         let mut sum = [0.0f64; 2];
@@ -356,7 +426,10 @@ mod tests {
         };
         let mut history: Vec<f32> = [3.0, 2.0, 1.0].iter().flat_map(|&k| frame(k)).collect();
         let mut x = last.clone();
-        let s = ParticleShifting::new(0.3);
+        let s = ParticleShifting {
+            velocity: ShiftVelocity::Kept,
+            ..ParticleShifting::new(0.3)
+        };
         let velocities = |h: &[f32], x: &[f32]| -> Vec<f64> {
             let frames: Vec<&[f32]> = h.chunks(800).chain([x]).collect();
             frames
@@ -392,6 +465,73 @@ mod tests {
     }
 
     #[test]
+    fn interpolated_velocities_follow_the_flow_to_the_shifted_positions() {
+        // a jittered lattice in the shear flow v = (U sin 2πy, 0) (per step), three frames
+        // of history: after the shift every frame difference is the same velocity, and it
+        // is the flow's at the shifted position far more closely than the kept one
+        let bx = unit_box();
+        let (side, u) = (40, 1e-3f64);
+        let dx = 1.0 / side as f64;
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let x: Vec<f32> = lattice(side)
+            .into_iter()
+            .map(|c| (c + 0.3 * dx as f32 * (2.0 * rng.random::<f32>() - 1.0)).rem_euclid(1.0))
+            .collect();
+        let flow = |y: f64| u * (2.0 * std::f64::consts::PI * y).sin();
+        let n = side * side;
+        let mut history: Vec<f32> = (1..=3)
+            .rev()
+            .flat_map(|m| {
+                x.chunks(2)
+                    .flat_map(|p| {
+                        let back = f64::from(p[0]) - m as f64 * flow(f64::from(p[1]));
+                        [back.rem_euclid(1.0) as f32, p[1]]
+                    })
+                    .collect::<Vec<f32>>()
+            })
+            .collect();
+        let mut shifted = x.clone();
+        let s = ParticleShifting {
+            velocity: ShiftVelocity::Interpolated,
+            ..ParticleShifting::new(0.3)
+        };
+        s.apply_with_history(&mut shifted, &mut history, &vec![0; n], dx, &bx)
+            .expect("shift");
+        let diff = |a: f32, b: f32| {
+            let d = f64::from(a) - f64::from(b);
+            d - d.round()
+        };
+        let (mut kept, mut interpolated) = (0.0, 0.0);
+        for i in 0..n {
+            let last = &history[2 * n * 2..];
+            let v = [
+                diff(shifted[2 * i], last[2 * i]),
+                diff(shifted[2 * i + 1], last[2 * i + 1]),
+            ];
+            // every earlier frame difference is the same velocity
+            for k in 0..2 {
+                let (a, b) = (&history[(k + 1) * 2 * n..], &history[k * 2 * n..]);
+                let w = [diff(a[2 * i], b[2 * i]), diff(a[2 * i + 1], b[2 * i + 1])];
+                assert!(
+                    (w[0] - v[0]).abs() < 1e-6 && (w[1] - v[1]).abs() < 1e-6,
+                    "particle {i} frame {k}: {w:?} against {v:?}"
+                );
+            }
+            let target = flow(f64::from(shifted[2 * i + 1]));
+            let old = flow(f64::from(x[2 * i + 1]));
+            kept += (old - target).powi(2);
+            interpolated += (v[0] - target).powi(2) + v[1].powi(2);
+        }
+        let (kept, interpolated) = ((kept / n as f64).sqrt(), (interpolated / n as f64).sqrt());
+        assert!(kept > 1e-3 * u, "the shift did nothing: {kept}");
+        // measured 0.13 of the kept velocities' error
+        assert!(
+            interpolated < 0.3 * kept,
+            "velocity error {interpolated} interpolated against {kept} kept"
+        );
+    }
+
+    #[test]
     fn the_cap_and_non_fluid_particles_hold() {
         let bx = unit_box();
         let dx = 0.05;
@@ -400,7 +540,7 @@ mod tests {
             strength: 100.0,
             iterations: 1,
             max_shift: 0.1,
-            keep_velocity: false,
+            velocity: ShiftVelocity::Shifted,
         };
         s.apply(&mut x, &[0, 1], dx, &bx).expect("shift");
         // the wall particle (type 1) stays; the fluid one moves away by the cap, 0.1 dx

@@ -214,11 +214,7 @@ impl LearnedSimulator {
             let mut next = self.integrate(&model, fused.as_ref(), &host, device, step)?;
             if let Some(s) = &self.shifting {
                 let dx = self.spec.meta.dx;
-                if s.keep_velocity {
-                    s.apply_with_history(&mut next, &mut window, particle_type, dx, &self.bx)?;
-                } else {
-                    s.apply(&mut next, particle_type, dx, &self.bx)?;
-                }
+                s.apply_with_history(&mut next, &mut window, particle_type, dx, &self.bx)?;
             }
             window.drain(..n * dim);
             window.extend_from_slice(&next);

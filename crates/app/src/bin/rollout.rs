@@ -9,7 +9,7 @@ use mrflow_app::device::{DeviceArg, EngineArg};
 use mrflow_app::learned::rollout_pictures;
 use mrflow_app::simulate::styled_bar;
 use mrflow_data::SplitName;
-use mrflow_learn::{Engine, ParticleShifting, RolloutOptions, Spread, rollout_run};
+use mrflow_learn::{Engine, ParticleShifting, RolloutOptions, ShiftVelocity, Spread, rollout_run};
 
 /// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
 #[global_allocator]
@@ -20,6 +20,13 @@ enum SplitArg {
     Train,
     Valid,
     Test,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ShiftVelocityArg {
+    Shifted,
+    Kept,
+    Interpolated,
 }
 
 /// Roll a trained graph network simulator out on a dataset split.
@@ -72,10 +79,11 @@ struct Args {
     /// Largest shift of one iteration in units of dx (with --shift-strength)
     #[arg(long, default_value_t = 0.1)]
     shift_max: f64,
-    /// Move the velocity history with each shift, so that shifting changes positions and
-    /// not velocities (with --shift-strength; default: the shift enters the velocities)
-    #[arg(long)]
-    shift_keep_velocity: bool,
+    /// What each shift does to the velocities the next step reads (with --shift-strength):
+    /// `shifted` (the shift enters them), `kept` (the history moves with the shift), or
+    /// `interpolated` (also corrected to the flow's velocity at the new position, v + (δ·∇)v)
+    #[arg(long, value_enum, default_value = "shifted")]
+    shift_velocity: ShiftVelocityArg,
     /// No pictures and no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -111,7 +119,11 @@ fn main() -> Result<()> {
             strength,
             iterations: args.shift_iterations,
             max_shift: args.shift_max,
-            keep_velocity: args.shift_keep_velocity,
+            velocity: match args.shift_velocity {
+                ShiftVelocityArg::Shifted => ShiftVelocity::Shifted,
+                ShiftVelocityArg::Kept => ShiftVelocity::Kept,
+                ShiftVelocityArg::Interpolated => ShiftVelocity::Interpolated,
+            },
         }),
     };
     let mut bar = styled_bar(false, 0, "windows");
