@@ -499,6 +499,52 @@ fn pushforward_trains_on_the_models_own_prediction_against_the_true_frame() {
 }
 
 #[test]
+fn the_best_validation_weights_are_kept_with_their_step() {
+    // validations every 10 steps of the first 40 of 60 (4-step windows fit the valid
+    // split's 12 frames): best.json names the lowest MSE20 of metrics.jsonl, and its
+    // weights are those a run stopped at that step checkpoints (training is deterministic,
+    // tested above). Measured: the lowest at step 30 of 10-40, not the last.
+    let _serial = training_lock();
+    let mut cfg = config(60, "");
+    cfg.schedule.validate_every = 10;
+    cfg.schedule.validation_steps = 4;
+    cfg.schedule.validation_windows = 2;
+    let dir = common::temp_dir("learned-best");
+    run(&cfg, &dir, false, Some(40));
+    let valid: Vec<(u64, f64)> = read_metrics(&dir)
+        .expect("metrics")
+        .into_iter()
+        .filter_map(|l| match l {
+            MetricLine::Valid { step, mse20, .. } => Some((step, mse20)),
+            MetricLine::Train { .. } => None,
+        })
+        .collect();
+    assert_eq!(valid.len(), 4, "{valid:?}");
+    let lowest = valid
+        .iter()
+        .copied()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("validations");
+    let best = RunDir::new(&dir)
+        .best()
+        .expect("best.json")
+        .expect("a best");
+    println!("validation MSE20 by step {valid:?}, best {best:?}");
+    assert_eq!((best.step, best.mse20), lowest, "{valid:?}");
+    let again = common::temp_dir("learned-best-again");
+    run(&cfg, &again, false, Some(best.step));
+    let kept = LearnedSimulator::load(&dir, &RunDir::new(&dir).best_weights(), &common::cpu())
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    assert!(
+        same_bits(&weights(&again, best.step), &parameter_values(&kept.model)),
+        "the best weights are not step {}'s",
+        best.step
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&again);
+}
+
+#[test]
 fn training_with_pushforward_runs_and_learns() {
     // pushforward starts once the model has learned something (LagrangeBench: at 20k of
     // 500k steps): its own first predictions are poor, and the loss jumps when they

@@ -5,6 +5,9 @@
 //! - `checkpoint/weights-<step>.bpk`, `checkpoint/optimizer-<step>.bpk` and
 //!   `checkpoint/state.json` (written last, atomically: the commit point of a checkpoint;
 //!   only the newest checkpoint is kept);
+//! - `checkpoint/weights-best.bpk` and `checkpoint/best.json` (written last: its step and
+//!   validation MSE20): the weights of the validation with the lowest MSE20 so far, as
+//!   LagrangeBench keeps its `best` checkpoint (roll them out with `--weights`);
 //! - `metrics.jsonl`: one JSON object per logged step and per validation ([`MetricLine`]).
 
 use std::fs::OpenOptions;
@@ -34,6 +37,18 @@ pub struct State {
     /// Training wall time so far, seconds.
     pub wall_s: f64,
 }
+
+/// The validation with the lowest MSE20 so far (`checkpoint/best.json`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Best {
+    /// Step of the validation.
+    pub step: u64,
+    /// Its position MSE over the first 20 steps (or all, when shorter).
+    pub mse20: f64,
+}
+
+/// The best validation's bookkeeping file.
+const BEST: &str = "best.json";
 
 /// One line of `metrics.jsonl`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -144,6 +159,9 @@ impl RunDir {
             .map_err(|e| self.format(&self.dir.join(CONFIG_YAML), e))?;
         mrflow_io::write_atomic_bytes(&self.dir.join(CONFIG_YAML), yaml.as_bytes())?;
         let _ = std::fs::remove_file(self.dir.join(METRICS));
+        // a best validation left by an earlier run that never checkpointed is not this one's
+        let _ = std::fs::remove_file(ckpt.join(BEST));
+        let _ = std::fs::remove_file(self.best_weights());
         Ok(())
     }
 
@@ -211,6 +229,46 @@ impl RunDir {
             let _ = std::fs::remove_file(self.weights(old));
             let _ = std::fs::remove_file(self.optimizer(old));
         }
+        Ok(())
+    }
+
+    /// Path of the best validation's weights.
+    pub fn best_weights(&self) -> PathBuf {
+        self.dir.join(CHECKPOINT_DIR).join("weights-best.bpk")
+    }
+
+    /// `checkpoint/best.json`, if a validation has been kept.
+    ///
+    /// # Errors
+    /// When the file exists but cannot be read.
+    pub fn best(&self) -> Result<Option<Best>, LearnError> {
+        let path = self.dir.join(CHECKPOINT_DIR).join(BEST);
+        if !path.exists() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&path).map_err(|source| LearnError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let b = serde_json::from_str(&text).map_err(|e| self.format(&path, e))?;
+        Ok(Some(b))
+    }
+
+    /// Saves `model` as the best validation's weights, then `best.json`.
+    ///
+    /// # Errors
+    /// When a file cannot be written.
+    pub fn save_best<M: Module>(&self, model: &M, best: &Best) -> Result<(), LearnError> {
+        let weights = self.best_weights();
+        let bytes = model
+            .clone()
+            .into_record()
+            .into_bytes()
+            .map_err(|e| self.format(&weights, format!("serialising the weights: {e:?}")))?;
+        mrflow_io::write_atomic_bytes(&weights, &bytes)?;
+        let path = self.dir.join(CHECKPOINT_DIR).join(BEST);
+        let text = serde_json::to_string_pretty(best).map_err(|e| self.format(&path, e))?;
+        mrflow_io::write_atomic_bytes(&path, text.as_bytes())?;
         Ok(())
     }
 

@@ -21,7 +21,7 @@ use mrflow_data::{LearnDataset, SplitName};
 use crate::config::{RunConfig, load_dataset};
 use crate::error::LearnError;
 use crate::objective::{NextAcceleration, Objective};
-use crate::run::{MetricLine, RunDir, State};
+use crate::run::{Best, MetricLine, RunDir, State};
 use crate::simulator::Engine;
 use crate::spec::ModelSpec;
 
@@ -258,6 +258,8 @@ struct Books<'a, O> {
     device: &'a Device,
     /// Wall time of earlier invocations, and the start of this one.
     wall: (f64, Instant),
+    /// The lowest validation MSE20 so far, whose weights are kept.
+    best: std::cell::Cell<Option<Best>>,
 }
 
 impl<O: Objective> Books<'_, O> {
@@ -282,6 +284,14 @@ impl<O: Objective> Books<'_, O> {
         {
             self.run.append_metric(&line)?;
             monitor.logged(&line);
+            if let MetricLine::Valid { mse20, .. } = line
+                && mse20.is_finite()
+                && self.best.get().is_none_or(|b| mse20 < b.mse20)
+            {
+                let best = Best { step, mse20 };
+                self.run.save_best(model, &best)?;
+                self.best.set(Some(best));
+            }
         }
         Ok(())
     }
@@ -320,12 +330,14 @@ pub fn fit<O: Objective>(
     let device = opts.device.clone().autodiff();
     let run = RunDir::new(opts.run);
     let (mut model, mut optim, state) = start_state(objective, cfg, &run, &device)?;
+    let best = std::cell::Cell::new(run.best()?);
     let books = Books {
         objective,
         cfg,
         run,
         device: opts.device,
         wall: (state.wall_s, Instant::now()),
+        best,
     };
     let (start, end) = (state.step, cfg.schedule.steps);
     let stop_at = opts.max_steps.map_or(end, |m| (start + m).min(end));
