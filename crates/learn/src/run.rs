@@ -178,7 +178,15 @@ impl RunDir {
     /// # Errors
     /// When the file exists but cannot be read.
     pub fn state(&self) -> Result<Option<State>, LearnError> {
-        let path = self.dir.join(CHECKPOINT_DIR).join(STATE);
+        self.read_json(STATE)
+    }
+
+    /// The JSON file `name` of the checkpoint folder, if it exists.
+    fn read_json<T: serde::de::DeserializeOwned>(
+        &self,
+        name: &str,
+    ) -> Result<Option<T>, LearnError> {
+        let path = self.dir.join(CHECKPOINT_DIR).join(name);
         if !path.exists() {
             return Ok(None);
         }
@@ -186,8 +194,27 @@ impl RunDir {
             path: path.clone(),
             source,
         })?;
-        let s = serde_json::from_str(&text).map_err(|e| self.format(&path, e))?;
-        Ok(Some(s))
+        let value = serde_json::from_str(&text).map_err(|e| self.format(&path, e))?;
+        Ok(Some(value))
+    }
+
+    /// Writes `value` as the JSON file `name` of the checkpoint folder, atomically.
+    fn write_json<T: Serialize>(&self, name: &str, value: &T) -> Result<(), LearnError> {
+        let path = self.dir.join(CHECKPOINT_DIR).join(name);
+        let text = serde_json::to_string_pretty(value).map_err(|e| self.format(&path, e))?;
+        mrflow_io::write_atomic_bytes(&path, text.as_bytes())?;
+        Ok(())
+    }
+
+    /// Writes `model`'s weights to `path`, atomically.
+    fn write_weights<M: Module>(&self, model: &M, path: &Path) -> Result<(), LearnError> {
+        let bytes = model
+            .clone()
+            .into_record()
+            .into_bytes()
+            .map_err(|e| self.format(path, format!("serialising the weights: {e:?}")))?;
+        mrflow_io::write_atomic_bytes(path, &bytes)?;
+        Ok(())
     }
 
     /// The step and weights of the last checkpoint, if any.
@@ -209,22 +236,14 @@ impl RunDir {
         optim: &burn::optim::ModuleOptimizer,
         state: &State,
     ) -> Result<(), LearnError> {
-        let weights = self.weights(state.step);
-        let bytes = model
-            .clone()
-            .into_record()
-            .into_bytes()
-            .map_err(|e| self.format(&weights, format!("serialising the weights: {e:?}")))?;
-        mrflow_io::write_atomic_bytes(&weights, &bytes)?;
+        self.write_weights(model, &self.weights(state.step))?;
         let path = self.optimizer(state.step);
         let bytes = optim
             .into_bytes()
             .map_err(|e| self.format(&path, format!("serialising the optimizer state: {e:?}")))?;
         mrflow_io::write_atomic_bytes(&path, &bytes)?;
         let previous = self.last_checkpoint().ok().flatten();
-        let state_path = self.dir.join(CHECKPOINT_DIR).join(STATE);
-        let text = serde_json::to_string_pretty(state).map_err(|e| self.format(&state_path, e))?;
-        mrflow_io::write_atomic_bytes(&state_path, text.as_bytes())?;
+        self.write_json(STATE, state)?;
         if let Some((old, _)) = previous.filter(|(s, _)| *s != state.step) {
             let _ = std::fs::remove_file(self.weights(old));
             let _ = std::fs::remove_file(self.optimizer(old));
@@ -242,16 +261,7 @@ impl RunDir {
     /// # Errors
     /// When the file exists but cannot be read.
     pub fn best(&self) -> Result<Option<Best>, LearnError> {
-        let path = self.dir.join(CHECKPOINT_DIR).join(BEST);
-        if !path.exists() {
-            return Ok(None);
-        }
-        let text = std::fs::read_to_string(&path).map_err(|source| LearnError::Read {
-            path: path.clone(),
-            source,
-        })?;
-        let b = serde_json::from_str(&text).map_err(|e| self.format(&path, e))?;
-        Ok(Some(b))
+        self.read_json(BEST)
     }
 
     /// Saves `model` as the best validation's weights, then `best.json`.
@@ -259,17 +269,8 @@ impl RunDir {
     /// # Errors
     /// When a file cannot be written.
     pub fn save_best<M: Module>(&self, model: &M, best: &Best) -> Result<(), LearnError> {
-        let weights = self.best_weights();
-        let bytes = model
-            .clone()
-            .into_record()
-            .into_bytes()
-            .map_err(|e| self.format(&weights, format!("serialising the weights: {e:?}")))?;
-        mrflow_io::write_atomic_bytes(&weights, &bytes)?;
-        let path = self.dir.join(CHECKPOINT_DIR).join(BEST);
-        let text = serde_json::to_string_pretty(best).map_err(|e| self.format(&path, e))?;
-        mrflow_io::write_atomic_bytes(&path, text.as_bytes())?;
-        Ok(())
+        self.write_weights(model, &self.best_weights())?;
+        self.write_json(BEST, best)
     }
 
     /// Loads the weights file `path` into `model` (same architecture).
