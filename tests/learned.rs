@@ -12,8 +12,8 @@ use mrflow_app::learned::{TrainProgress, rollout_pictures};
 use mrflow_app::simulate::{RunOptions, run_scene};
 use mrflow_data::SplitName;
 use mrflow_learn::{
-    Engine, LearnError, LearnedSimulator, MetricLine, RolloutOptions, RunConfig, RunDir,
-    TrainOptions, TrainSummary, load_dataset, parameter_values, rollout_run, train_gns,
+    DataSource, Engine, LearnError, LearnedSimulator, MetricLine, RolloutOptions, RunConfig,
+    RunDir, TrainOptions, TrainSummary, load_dataset, parameter_values, rollout_run, train_gns,
 };
 
 fn read_metrics(run: &Path) -> Result<Vec<MetricLine>, LearnError> {
@@ -131,6 +131,7 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
             weights: None,
             engine: Engine::Auto,
             shifting: None,
+            data: None,
         },
         &mut |_, _, _, _| (),
     )
@@ -542,6 +543,53 @@ fn the_best_validation_weights_are_kept_with_their_step() {
     );
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_dir_all(&again);
+}
+
+#[test]
+fn a_rollout_on_another_dataset_of_the_scene_runs_and_of_another_scene_is_an_error() {
+    let _serial = training_lock();
+    let cfg = config(10, "");
+    let dir = common::temp_dir("learned-other-data");
+    run(&cfg, &dir, false, None);
+    let device = common::cpu();
+    let rollout = |data: Option<DataSource>, out: &str| {
+        rollout_run(
+            &RolloutOptions {
+                run: &dir,
+                split: SplitName::Test,
+                steps: Some(3),
+                trajectories: Some(1),
+                windows: Some(1),
+                metrics_stride: 1,
+                out: &dir.join(out),
+                device: &device,
+                weights: None,
+                engine: Engine::Auto,
+                shifting: None,
+                data,
+            },
+            &mut |_, _, _, _| (),
+        )
+    };
+    // the run's own dataset named explicitly gives the same rollout as the default
+    let own = rollout(None, "own").unwrap_or_else(|e| panic!("{e:#}"));
+    let same = rollout(Some(cfg.data.source.clone()), "same").unwrap_or_else(|e| panic!("{e:#}"));
+    assert_eq!(own.report.mse5.mean, same.report.mse5.mean);
+    // a dataset of the scene at another spacing is refused, naming the key and both values
+    let coarse = common::temp_dir("learned-other-data-coarse");
+    let scene = common::scene("rpf2d", &["dx=0.05", "t_end=0.5", "fluid.viscosity=0.02"]);
+    run_scene(&scene, &RunOptions::new(&coarse, &device)).unwrap_or_else(|e| panic!("{e:#}"));
+    let other = DataSource::Mrflow {
+        path: coarse.clone(),
+        split: [0.6, 0.2],
+    };
+    let err = rollout(Some(other), "other").unwrap_err().to_string();
+    assert!(
+        err.contains("dx is 0.05") && err.contains("trained with 0.1"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&coarse);
 }
 
 #[test]

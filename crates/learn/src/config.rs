@@ -44,7 +44,9 @@ impl DataSource {
     }
 }
 
-fn default_split() -> [f64; 2] {
+/// The default training and validation fractions of a single trajectory (LagrangeBench's
+/// 2:1:1 split in time).
+pub fn default_split() -> [f64; 2] {
     [0.5, 0.25]
 }
 

@@ -23,7 +23,7 @@ use ndarray::{Array1, Array3};
 use ndarray_npy::NpzWriter;
 use serde::Serialize;
 
-use crate::config::load_dataset;
+use crate::config::{DataSource, load_dataset};
 use crate::error::LearnError;
 use crate::run::RunDir;
 use crate::shifting::ParticleShifting;
@@ -57,6 +57,10 @@ pub struct RolloutOptions<'a> {
     pub metrics_stride: usize,
     /// Particle shifting after each step (`None`: the network's positions as they are).
     pub shifting: Option<ParticleShifting>,
+    /// Another dataset of the same scene to roll out on (`None`: the run's own, from its
+    /// `config.yaml`), e.g. more test trajectories; it must match the model's dimension,
+    /// box, spacing, frame interval and connectivity radius.
+    pub data: Option<DataSource>,
 }
 
 /// Metrics of one rolled-out window.
@@ -325,6 +329,56 @@ pub struct Rollout {
     pub trajectories: Vec<RolledOut>,
 }
 
+/// Errors unless `data` (the dataset `source` holds) is of the scene the model was trained
+/// on (`model`): the same dimension, box, periodicity, particle spacing, frame interval
+/// and connectivity radius (to 1e-9 relative), naming the first key that differs.
+fn check_same_scene(
+    model: &mrflow_data::DatasetMeta,
+    data: &mrflow_data::DatasetMeta,
+    source: &DataSource,
+) -> Result<(), LearnError> {
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs());
+    let differs = |key: &str, ours: String, theirs: String| {
+        Err(LearnError::Request(format!(
+            "{}: {key} is {theirs}, the model was trained with {ours}",
+            source.describe()
+        )))
+    };
+    if model.dim != data.dim {
+        return differs("dim", model.dim.to_string(), data.dim.to_string());
+    }
+    let flat = |b: &[[f64; 2]]| b.iter().flatten().copied().collect::<Vec<f64>>();
+    let (mb, db) = (flat(&model.bounds), flat(&data.bounds));
+    if mb.len() != db.len() || mb.iter().zip(&db).any(|(a, b)| !close(*a, *b)) {
+        return differs(
+            "bounds",
+            format!("{:?}", model.bounds),
+            format!("{:?}", data.bounds),
+        );
+    }
+    if model.periodic != data.periodic {
+        return differs(
+            "periodic",
+            format!("{:?}", model.periodic),
+            format!("{:?}", data.periodic),
+        );
+    }
+    for (key, a, b) in [
+        ("dx", model.dx, data.dx),
+        ("dt", model.dt, data.dt),
+        (
+            "connectivity_radius",
+            model.connectivity_radius,
+            data.connectivity_radius,
+        ),
+    ] {
+        if !close(a, b) {
+            return differs(key, a.to_string(), b.to_string());
+        }
+    }
+    Ok(())
+}
+
 /// Rolls a run's model out on a split and writes `metrics.json` and `predictions.npz`
 /// (`predicted_<k>`, `truth_<k>` `[T, N, dim]` per trajectory) into `opts.out`, and with
 /// the `hdf5` feature the predicted trajectories as a LagrangeBench dataset in
@@ -360,7 +414,11 @@ pub fn rollout_run(
         s.check()?;
     }
     sim.shifting = opts.shifting;
-    let ds = load_dataset(&cfg.data.source, cfg.data.input_frames)?;
+    let source = opts.data.as_ref().unwrap_or(&cfg.data.source);
+    let ds = load_dataset(source, cfg.data.input_frames)?;
+    if opts.data.is_some() {
+        check_same_scene(&sim.spec.meta, &ds.meta, source)?;
+    }
     let t = sim.input_frames();
     let plan = plan_windows(&ds, opts, t)?;
     std::fs::create_dir_all(opts.out).map_err(|source| mrflow_io::WriteError {

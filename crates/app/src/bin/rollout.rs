@@ -9,7 +9,9 @@ use mrflow_app::device::{DeviceArg, EngineArg};
 use mrflow_app::learned::rollout_pictures;
 use mrflow_app::simulate::styled_bar;
 use mrflow_data::SplitName;
-use mrflow_learn::{Engine, ParticleShifting, RolloutOptions, ShiftVelocity, Spread, rollout_run};
+use mrflow_learn::{
+    DataSource, Engine, ParticleShifting, RolloutOptions, ShiftVelocity, Spread, rollout_run,
+};
 
 /// mimalloc, as every mrflow binary (see the `mrflow_app` crate documentation).
 #[global_allocator]
@@ -20,6 +22,12 @@ enum SplitArg {
     Train,
     Valid,
     Test,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum DataFormatArg {
+    Mrflow,
+    Lagrangebench,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -84,6 +92,14 @@ struct Args {
     /// `interpolated` (also corrected to the flow's velocity at the new position, v + (δ·∇)v)
     #[arg(long, value_enum, default_value = "shifted")]
     shift_velocity: ShiftVelocityArg,
+    /// Roll out on this dataset's split instead of the run's own (an mrflow dataset or
+    /// family directory, or with --data-format lagrangebench a LagrangeBench directory) of
+    /// the same scene, e.g. more test trajectories
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// The format of --data
+    #[arg(long, value_enum, default_value = "mrflow")]
+    data_format: DataFormatArg,
     /// No pictures and no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -124,6 +140,13 @@ fn main() -> Result<()> {
                 ShiftVelocityArg::Kept => ShiftVelocity::Kept,
                 ShiftVelocityArg::Interpolated => ShiftVelocity::Interpolated,
             },
+        }),
+        data: args.data.map(|path| match args.data_format {
+            DataFormatArg::Mrflow => DataSource::Mrflow {
+                path,
+                split: mrflow_learn::config::default_split(),
+            },
+            DataFormatArg::Lagrangebench => DataSource::Lagrangebench { path },
         }),
     };
     let mut bar = styled_bar(false, 0, "windows");
