@@ -79,10 +79,19 @@ fn every_family_config_loads_with_its_member_scenes() {
                 .unwrap_or_else(|e| panic!("{e:#}"));
             let members = c.members();
             // LagrangeBench's 100/50/50, except the session-sized TGV family (10/2/6),
-            // the session-sized RPF transient (16/2/6) and the ablations' half-resolution
-            // TGV (10/2/4)
+            // the session-sized RPF transient (16/2/6), the ablations' half-resolution
+            // TGV (10/2/4) and the full TGV family's test split (1/1/50, seeds 148..199:
+            // its test members are the full family's, seeds 150..199)
             let want = if path.ends_with("tgv2d_small.yaml") {
                 18
+            } else if path.ends_with("tgv2d_test50.yaml") {
+                let test: Vec<u64> = members
+                    .iter()
+                    .filter(|m| m.split == mrflow_data::SplitName::Test)
+                    .map(|m| m.seed)
+                    .collect();
+                assert_eq!(test, (150..200).collect::<Vec<u64>>(), "{}", path.display());
+                52
             } else if path.ends_with("rpf2d_transient_small.yaml") {
                 24
             } else if path.ends_with("tgv2d_ablation.yaml") {
