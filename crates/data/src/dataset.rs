@@ -61,6 +61,48 @@ impl DatasetMeta {
         let hi = self.bounds.iter().map(|b| b[1]).collect();
         Ok(PeriodicBox::new(lo, hi, self.periodic.clone())?)
     }
+
+    /// The first of the keys that make the scene of a dataset (`dim`, `dt_frame`, `dx`,
+    /// `connectivity_radius`, `box`: bounds and periodic axes) in which `other` differs from
+    /// `self`, numbers to `rel` relative: the key, `self`'s value and `other`'s.
+    pub fn scene_difference(
+        &self,
+        other: &DatasetMeta,
+        rel: f64,
+    ) -> Option<(&'static str, String, String)> {
+        if self.dim != other.dim {
+            return Some(("dim", self.dim.to_string(), other.dim.to_string()));
+        }
+        let close = |a: f64, b: f64| (a - b).abs() <= rel * a.abs().max(b.abs());
+        for (key, a, b) in [
+            ("dt_frame", self.dt, other.dt),
+            ("dx", self.dx, other.dx),
+            (
+                "connectivity_radius",
+                self.connectivity_radius,
+                other.connectivity_radius,
+            ),
+        ] {
+            if !close(a, b) {
+                return Some((key, a.to_string(), b.to_string()));
+            }
+        }
+        let same_bounds = self.bounds.len() == other.bounds.len()
+            && self
+                .bounds
+                .iter()
+                .flatten()
+                .zip(other.bounds.iter().flatten())
+                .all(|(a, b)| close(*a, *b));
+        if !same_bounds || self.periodic != other.periodic {
+            return Some((
+                "box",
+                format!("{:?} periodic {:?}", self.bounds, self.periodic),
+                format!("{:?} periodic {:?}", other.bounds, other.periodic),
+            ));
+        }
+        None
+    }
 }
 
 /// One trajectory.

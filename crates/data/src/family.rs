@@ -204,32 +204,11 @@ fn check_alike(
             ),
         })
     };
-    if this.dim != first.dim {
-        return differs("dim", first.dim.to_string(), this.dim.to_string());
-    }
-    if n != first_n {
+    if n != first_n && this.dim == first.dim {
         return differs("n_particles", first_n.to_string(), n.to_string());
     }
-    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
-    for (key, a, b) in [
-        ("dt_frame", first.dt, this.dt),
-        ("dx", first.dx, this.dx),
-        (
-            "connectivity_radius",
-            first.connectivity_radius,
-            this.connectivity_radius,
-        ),
-    ] {
-        if !close(a, b) {
-            return differs(key, a.to_string(), b.to_string());
-        }
-    }
-    if this.bounds != first.bounds || this.periodic != first.periodic {
-        return differs(
-            "box",
-            format!("{:?} periodic {:?}", first.bounds, first.periodic),
-            format!("{:?} periodic {:?}", this.bounds, this.periodic),
-        );
+    if let Some((key, a, b)) = first.scene_difference(this, 1e-12) {
+        return differs(key, a, b);
     }
     // the force's kind is shared (it decides the features); its values may be drawn
     let kind = |f: &Option<mrflow_graphs::BodyForce>| f.as_ref().map(std::mem::discriminant);

@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::gns::Gns;
 use crate::mlp::{LAYER_NORM_EPSILON, Mlp};
-use crate::simd::{Simd, gemm_into, host_values, lane_sum, simd_dispatch};
+use crate::simd::{Simd, gemm_into, host_values, lane_sum, simd_dispatch, split_rows};
 
 /// Rows per parallel task of the element-wise loops.
 const ROWS: usize = 256;
@@ -613,20 +613,15 @@ fn groups(blocks: usize) -> Vec<(usize, usize)> {
 
 /// The rows of row-major `data` (`width` columns) that each group of [`groups`] covers.
 fn split_groups<'a>(
-    mut data: &'a mut [f32],
+    data: &'a mut [f32],
     groups: &[(usize, usize)],
     width: usize,
 ) -> Vec<&'a mut [f32]> {
     let rows = data.len() / width;
-    groups
+    let ranges = groups
         .iter()
-        .map(|&(b0, b1)| {
-            let n = (b1 * ROWS).min(rows) - b0 * ROWS;
-            let (head, tail) = std::mem::take(&mut data).split_at_mut(n * width);
-            data = tail;
-            head
-        })
-        .collect()
+        .map(|&(b0, b1)| (b0 * ROWS, (b1 * ROWS).min(rows)));
+    split_rows(data, ranges, width)
 }
 
 /// Edges grouped by an endpoint: `order[offsets[i]..offsets[i + 1]]` are node `i`'s.

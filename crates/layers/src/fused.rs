@@ -31,7 +31,7 @@ use rayon::prelude::*;
 use crate::decoder::GnsOutput;
 use crate::gns::Gns;
 use crate::mlp::{LAYER_NORM_EPSILON, Mlp};
-use crate::simd::{Simd, gemm_into, host_values, lane_sum, simd_dispatch};
+use crate::simd::{Simd, gemm_into, host_values, lane_sum, simd_dispatch, split_rows};
 
 /// Incoming edges a chunk aims at (a chunk has at least one node, so a node with more edges
 /// makes a larger chunk). At 512 edges and latent 128 a chunk's buffers take 256 KB each.
@@ -353,25 +353,6 @@ impl Layout {
             .map(|((h, e), &(n0, n1))| Chunk { n0, n1, h, e })
             .collect()
     }
-}
-
-/// Splits row-major `data` (`width` columns) into the row ranges `ranges`, which tile it
-/// from row 0 in order.
-fn split_rows(
-    mut data: &mut [f32],
-    ranges: impl Iterator<Item = (usize, usize)>,
-    width: usize,
-) -> Vec<&mut [f32]> {
-    let mut at = 0;
-    let mut out = Vec::new();
-    for (start, end) in ranges {
-        debug_assert_eq!(start, at);
-        let (head, tail) = data.split_at_mut((end - start) * width);
-        out.push(head);
-        data = tail;
-        at = end;
-    }
-    out
 }
 
 /// The featurised inputs of [`FusedGns::latents`].

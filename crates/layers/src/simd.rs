@@ -147,6 +147,25 @@ pub(crate) fn gemm_into(
     }
 }
 
+/// Splits row-major `data` (`width` columns) into the row ranges `ranges`, which tile it
+/// from row 0 in order.
+pub(crate) fn split_rows(
+    mut data: &mut [f32],
+    ranges: impl Iterator<Item = (usize, usize)>,
+    width: usize,
+) -> Vec<&mut [f32]> {
+    let mut at = 0;
+    let mut out = Vec::new();
+    for (start, end) in ranges {
+        debug_assert_eq!(start, at);
+        let (head, tail) = data.split_at_mut((end - start) * width);
+        out.push(head);
+        data = tail;
+        at = end;
+    }
+    out
+}
+
 /// The values of a float tensor on the host.
 pub(crate) fn host_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()

@@ -330,53 +330,20 @@ pub struct Rollout {
 }
 
 /// Errors unless `data` (the dataset `source` holds) is of the scene the model was trained
-/// on (`model`): the same dimension, box, periodicity, particle spacing, frame interval
-/// and connectivity radius (to 1e-9 relative), naming the first key that differs.
+/// on (`model`, [`DatasetMeta::scene_difference`](mrflow_data::DatasetMeta::scene_difference)
+/// to 1e-9 relative), naming the first key that differs.
 fn check_same_scene(
     model: &mrflow_data::DatasetMeta,
     data: &mrflow_data::DatasetMeta,
     source: &DataSource,
 ) -> Result<(), LearnError> {
-    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs());
-    let differs = |key: &str, ours: String, theirs: String| {
-        Err(LearnError::Request(format!(
+    match model.scene_difference(data, 1e-9) {
+        Some((key, ours, theirs)) => Err(LearnError::Request(format!(
             "{}: {key} is {theirs}, the model was trained with {ours}",
             source.describe()
-        )))
-    };
-    if model.dim != data.dim {
-        return differs("dim", model.dim.to_string(), data.dim.to_string());
+        ))),
+        None => Ok(()),
     }
-    let flat = |b: &[[f64; 2]]| b.iter().flatten().copied().collect::<Vec<f64>>();
-    let (mb, db) = (flat(&model.bounds), flat(&data.bounds));
-    if mb.len() != db.len() || mb.iter().zip(&db).any(|(a, b)| !close(*a, *b)) {
-        return differs(
-            "bounds",
-            format!("{:?}", model.bounds),
-            format!("{:?}", data.bounds),
-        );
-    }
-    if model.periodic != data.periodic {
-        return differs(
-            "periodic",
-            format!("{:?}", model.periodic),
-            format!("{:?}", data.periodic),
-        );
-    }
-    for (key, a, b) in [
-        ("dx", model.dx, data.dx),
-        ("dt", model.dt, data.dt),
-        (
-            "connectivity_radius",
-            model.connectivity_radius,
-            data.connectivity_radius,
-        ),
-    ] {
-        if !close(a, b) {
-            return differs(key, a.to_string(), b.to_string());
-        }
-    }
-    Ok(())
 }
 
 /// Rolls a run's model out on a split and writes `metrics.json` and `predictions.npz`

@@ -221,11 +221,14 @@ impl ParticleShifting {
         let before: Vec<f64> = positions.iter().map(|&c| f64::from(c)).collect();
         let largest = self.apply(positions, particle_type, dx, bx)?;
         let after: Vec<f64> = positions.iter().map(|&c| f64::from(c)).collect();
-        let at = |v: &[f64], i: usize| v[i * dim..(i + 1) * dim].to_vec();
+        // particle `i`'s coordinates in `v`, borrowed (no copy in the pair loop)
+        fn at(v: &[f64], i: usize, dim: usize) -> &[f64] {
+            &v[i * dim..(i + 1) * dim]
+        }
         // each particle's shift, the minimum image of its change
         let mut shift = vec![0.0; n * dim];
         for (i, s) in shift.chunks_exact_mut(dim).enumerate() {
-            bx.displacement(&at(&after, i), &at(&before, i), s);
+            bx.displacement(at(&after, i, dim), at(&before, i, dim), s);
         }
         // the velocity correction (δ·∇) v per step, from the latest velocities
         let mut dv = vec![0.0; n * dim];
@@ -234,7 +237,7 @@ impl ParticleShifting {
             let last: Vec<f64> = last.iter().map(|&c| f64::from(c)).collect();
             let mut v = vec![0.0; n * dim];
             for (i, vi) in v.chunks_exact_mut(dim).enumerate() {
-                bx.displacement(&at(&before, i), &at(&last, i), vi);
+                bx.displacement(at(&before, i, dim), at(&last, i, dim), vi);
             }
             let (h, grad) = kernel(dx, dim);
             let volume = dx.powi(dim as i32);
@@ -247,7 +250,7 @@ impl ParticleShifting {
                 }
                 for &j in list.senders_of(i) {
                     let j = j as usize;
-                    bx.displacement(&at(&before, i), &at(&before, j), &mut d);
+                    bx.displacement(at(&before, i, dim), at(&before, j, dim), &mut d);
                     let q = d.iter().map(|c| c * c).sum::<f64>().sqrt() / h;
                     // V (∇_i W_ij · δ_i)
                     let w = -volume
