@@ -1,6 +1,7 @@
 //! Profiling harness for the host training pass: [`HostGns`] forward and backward of
 //! GNS-10-128 on a random graph of 3,200 nodes and 19,652 edges (the size of `bench gns`'s
-//! RPF state), repeated, each timed:
+//! RPF state), repeated, each timed, beside the fused inference forward
+//! ([`mrflow_layers::FusedGns::latents`], no tape) of the same graph as the in-process baseline:
 //! `cargo run --profile ci --workspace --all-features --example host_step -- 10`.
 //! For `perf record`; `bench gns` is the measurement. mimalloc as in the binaries.
 
@@ -8,7 +9,7 @@ use std::time::Instant;
 
 use burn::tensor::Device;
 use mrflow_layers::backprop::HostGns;
-use mrflow_layers::{DecoderKind, GnsConfig, WeightMode};
+use mrflow_layers::{DecoderKind, FusedGns, GnsConfig, WeightMode};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -37,6 +38,7 @@ fn main() {
     };
     let model = config.init(f_node, f_edge, 2, &Device::flex());
     let net = HostGns::new(&model);
+    let fused = FusedGns::new(&model);
     let mut times = Vec::new();
     for k in 0..=repeats {
         let t0 = Instant::now();
@@ -45,16 +47,29 @@ fn main() {
         let grads = net.backward(&tape, &dh);
         let t2 = t0.elapsed().as_secs_f64();
         std::hint::black_box((h, grads));
-        eprintln!("{k}: forward {t1:.3} s, backward {:.3} s", t2 - t1);
+        let t3 = Instant::now();
+        std::hint::black_box(fused.latents(&nodes, &edges, &senders, &receivers));
+        let inference = t3.elapsed().as_secs_f64();
+        eprintln!(
+            "{k}: forward {t1:.3} s, backward {:.3} s, inference {inference:.3} s",
+            t2 - t1
+        );
         if k > 0 {
-            times.push([t1, t2 - t1, t2]);
+            times.push([t1, t2 - t1, t2, inference, t2 / inference]);
         }
     }
-    for (i, name) in ["forward", "backward", "total"].iter().enumerate() {
+    let names = [
+        ("forward", " s"),
+        ("backward", " s"),
+        ("total", " s"),
+        ("inference", " s"),
+        ("total/inference", ""),
+    ];
+    for (i, (name, unit)) in names.iter().enumerate() {
         let mut v: Vec<f64> = times.iter().map(|t| t[i]).collect();
         v.sort_by(f64::total_cmp);
         println!(
-            "{name}: median {:.3} s ({:.3}-{:.3})",
+            "{name}: median {:.3}{unit} ({:.3}-{:.3})",
             v[v.len() / 2],
             v[0],
             v[v.len() - 1]

@@ -98,8 +98,12 @@ fn read_back(t: Tensor<2>) {
     let _ = t.slice(burn::tensor::s![0..1, 0..1]).into_data();
 }
 
-/// The model description of the benchmark state: RPF features, fixed statistics.
-fn benchmark_spec(
+/// The model description of the benchmark state: RPF features, fixed statistics, and the
+/// graph capacity of its frames.
+///
+/// # Errors
+/// When the capacity cannot be estimated from the frames.
+pub fn benchmark_spec(
     meta: &DatasetMeta,
     frames: &[f32],
     types: &[i32],
