@@ -13,7 +13,8 @@ particles, so A is exact for a field of that shape on any particle set), and the
 
 It reports, every `--every` steps and at the last, over the trajectories (mean, min-max):
 the amplitude ratio A_pred / A_true, E_mode,pred / E_mode,true, E_residual,pred /
-E_residual,true, and the residual's share of each energy.
+E_residual,true, the residual's share of each energy, both energies (sums of squared
+frame-to-frame displacements) and the residual's rms displacement per component.
   python3 scripts/mode_energy.py runs/gns_tgv2d/test_full/predictions.npz \\
       --results results/learning/tgv2d_test_full_mode_energy.json
   python3 scripts/mode_energy.py --self-test   # the split on fields with known parts"""
@@ -101,6 +102,7 @@ def main():
             sys.exit(f"{a.predictions}: {k} of shape {pred.shape}, truth {true.shape}: needs [T >= 2, N, 2]")
         per.append((split(pred.astype(np.float64), box), split(true.astype(np.float64), box)))
     steps = min(len(p[0][0]) for p in per)
+    n_particles = z[keys[0]].shape[1]
     sampled = sorted(set(list(range(a.every - 1, steps, a.every)) + [steps - 1]))
     rows = []
     for s in sampled:
@@ -108,7 +110,12 @@ def main():
         at, mt, rt = (np.array([p[1][i][s] for p in per]) for i in range(3))
         row = {"step": s + 1, "amplitude_ratio": stats(ap_ / at), "mode_energy_ratio": stats(mp / mt),
                "residual_energy_ratio": stats(rp / rt), "residual_share_pred": stats(rp / (mp + rp)),
-               "residual_share_true": stats(rt / (mt + rt)), "energy_ratio": stats((mp + rp) / (mt + rt))}
+               "residual_share_true": stats(rt / (mt + rt)), "energy_ratio": stats((mp + rp) / (mt + rt)),
+               # sums over the particles of squared frame-to-frame displacements
+               "residual_energy_pred": stats(rp), "residual_energy_true": stats(rt),
+               "mode_energy_pred": stats(mp), "mode_energy_true": stats(mt),
+               "residual_rms_per_component_pred": stats(np.sqrt(rp / (2 * n_particles))),
+               "residual_rms_per_component_true": stats(np.sqrt(rt / (2 * n_particles)))}
         rows.append(row)
         print(f"step {s + 1:3d}: amplitude {row['amplitude_ratio']['mean']:.3f}, mode energy "
               f"{row['mode_energy_ratio']['mean']:.3f}, residual energy {row['residual_energy_ratio']['mean']:.1f}x "
