@@ -2,7 +2,10 @@
 """The table of the training recipe's ablations (issue 11, point 3) from the result files
 scripts/ablations.sh writes (results/learning/ablations/NAME_{train,test,full}.json):
 per variant the change, the training budget, the test windows' MSE5/MSE20 against
-constant velocity, and the full-length rollouts' kinetic energy against the truth's.
+constant velocity, and the full-length rollouts' kinetic energy against the truth's, and
+where NAME_mode.json exists the same energy split (scripts/mode_energy.py): the vortex's
+amplitude against the truth's at step 40 and the particle jitter's energy against the
+truth's at the last step.
 Markdown on stdout; --json FILE also writes the table with the files it was read from."""
 import argparse
 import glob
@@ -23,6 +26,9 @@ ORDER = [
     "accelerations",
     "combined",
     "combined_accel",
+    "correct_0.1",
+    "correct_0.3",
+    "correct_1",
 ]
 
 
@@ -64,6 +70,23 @@ def row(name, d):
         "full_ekin_ratio_mean": sum(ratios) / len(ratios),
         "full_ekin_ratio_range": [min(ratios), max(ratios)],
         "commit": test["commit"],
+        **mode_at_end(d, name),
+    }
+
+
+def mode_at_end(d, name):
+    """The vortex amplitude over the truth's at step 40 (later, the jitter contaminates
+    the projection) and the jitter energy over the truth's at the last step."""
+    path = f"{d}/{name}_mode.json"
+    if not os.path.exists(path):
+        return {}
+    sampled = load(path)["data"]["sampled"]
+    early = next((r for r in sampled if r["step"] >= 40), sampled[-1])
+    return {
+        "amplitude_step": early["step"],
+        "vortex_amplitude_ratio": early["amplitude_ratio"]["mean"],
+        "mode_step": sampled[-1]["step"],
+        "jitter_energy_ratio": sampled[-1]["residual_energy_ratio"]["mean"],
     }
 
 
@@ -82,15 +105,17 @@ def main():
         sys.exit(f"{a.dir}: no ablation result (NAME_full.json); run scripts/ablations.sh")
     rows = [row(n, a.dir) for n in names]
     print("| variant | change | steps | train min | MSE5 | MSE20 (max) | MSE20 / const. vel. | "
-          "full-length MSE_all | E_kin / truth at the end (range) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "full-length MSE_all | E_kin / truth at the end (range) | vortex amplitude / truth (step), jitter energy / truth at the end |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         change = ", ".join(r["set"]) or "(the shipped recipe)"
         lo, hi = r["full_ekin_ratio_range"]
         print(f"| {r['name']} | {change} | {r['steps']} | {r['wall_s'] / 60:.1f} | "
               f"{r['mse5']:.2e} | {r['mse20']:.2e} ({r['mse20_max']:.2e}) | "
               f"{r['mse20'] / r['constant_velocity_mse20']:.4f} | {r['full_mse_all']:.2e} | "
-              f"{r['full_ekin_ratio_mean']:.2f} ({lo:.2f}-{hi:.2f}) at step {r['full_ekin_step']} |")
+              f"{r['full_ekin_ratio_mean']:.2f} ({lo:.2f}-{hi:.2f}) at step {r['full_ekin_step']} | "
+              + (f"{r['vortex_amplitude_ratio']:.2f} ({r['amplitude_step']}), {r['jitter_energy_ratio']:.0f}x at step {r['mode_step']} |"
+                 if "mode_step" in r else "- |"))
     if a.json:
         write_results(a.json, {"source": a.dir, "rows": rows})
 

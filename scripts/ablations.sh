@@ -3,8 +3,9 @@
 # Each trains configs/train/gns_tgv2d_ablation.yaml with one key changed, then rolls the
 # run out on the test split of data/tgv2d_ablation twice: all 20-step windows
 # (LagrangeBench's protocol) and the full length from the first frames (stability).
-# Result files: results/learning/ablations/NAME_{train,test,full}.json; the table of the
-# note and of docs/experiments.md: python3 scripts/ablation_table.py.
+# Result files: results/learning/ablations/NAME_{train,test,full,mode}.json (mode: the
+# full-length energy split into vortex and jitter, scripts/mode_energy.py); the table of
+# the note and of docs/experiments.md: python3 scripts/ablation_table.py.
 # Binaries: $BIN (default target/ci); runs under runs/ablations/NAME. Resumes: a variant
 # whose full-length result exists is skipped.
 set -euo pipefail
@@ -22,15 +23,24 @@ declare -A SETS=(
   [accelerations]="data.input_accelerations=4"
   [combined]="optimizer.warmup_steps=0 data.noise_std=1.0e-3 optimizer.grad_clip_norm=1.0"
   [combined_accel]="optimizer.warmup_steps=0 data.noise_std=1.0e-3 optimizer.grad_clip_norm=1.0 data.input_accelerations=4"
+  [correct_0.1]="data.noise_position_correction=0.1"
+  [correct_0.3]="data.noise_position_correction=0.3"
+  [correct_1]="data.noise_position_correction=1.0"
 )
-ORDER=(base no_pushforward no_warmup noise_1e-4 noise_1e-3 clip_1 batch_2 accelerations combined combined_accel)
+ORDER=(base no_pushforward no_warmup noise_1e-4 noise_1e-3 clip_1 batch_2 accelerations combined combined_accel
+  correct_0.1 correct_0.3 correct_1)
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=("${ORDER[@]}")
 mkdir -p "$OUT" runs/ablations
 for name in "${names[@]}"; do
   [ -v "SETS[$name]" ] || { echo "unknown ablation '$name' (known: ${ORDER[*]})" >&2; exit 2; }
-  [ -f "$OUT/${name}_full.json" ] && { echo "$name: done"; continue; }
   run=runs/ablations/$name
+  if [ -f "$OUT/${name}_full.json" ]; then
+    [ -f "$OUT/${name}_mode.json" ] ||
+      python3 scripts/mode_energy.py "$run/test_full/predictions.npz" --results "$OUT/${name}_mode.json" >/dev/null
+    echo "$name: done"
+    continue
+  fi
   sets=()
   for kv in ${SETS[$name]}; do sets+=(--set "$kv"); done
   echo "$name: training ($(date -u +%H:%M:%S))"
@@ -44,4 +54,5 @@ for name in "${names[@]}"; do
     --out "$run/test_windows" --results "$OUT/${name}_test.json"
   "$BIN/rollout" "$run" --split test --metrics-stride 5 --quiet \
     --out "$run/test_full" --results "$OUT/${name}_full.json"
+  python3 scripts/mode_energy.py "$run/test_full/predictions.npz" --results "$OUT/${name}_mode.json" >/dev/null
 done

@@ -154,6 +154,8 @@ pub struct BatchSource {
     input_frames: usize,
     batch_size: usize,
     noise_std: f64,
+    /// The share of the last input frame's position noise the target does not move with.
+    position_correction: f64,
     seed: u64,
     capacity: Capacity,
     pushforward: Option<Pushforward>,
@@ -275,10 +277,22 @@ impl BatchSource {
             input_frames,
             batch_size,
             noise_std,
+            position_correction: 0.0,
             seed,
             capacity,
             pushforward: None,
         })
+    }
+
+    /// The same source with a target that moves with only `1 - beta` of the last input
+    /// frame's position noise: `beta = 0` is GNS's target (the model learns to correct the
+    /// noisy velocity and keeps the noisy position), `beta = 1` asks it to return to the
+    /// true next position, correcting the position noise too, and values between ask for
+    /// that share of it per step, a learned counterpart of particle shifting. Values are
+    /// clamped to `[0, 1]` (the config checks them).
+    pub fn with_position_correction(mut self, beta: f64) -> Self {
+        self.position_correction = beta.clamp(0.0, 1.0);
+        self
     }
 
     /// The same source with a pushforward schedule: windows keep room for the most unroll
@@ -409,9 +423,12 @@ impl BatchSource {
                 *p += z;
             }
             // the target moves with the last input frame's noise, so the model learns to
-            // correct the noisy velocity rather than to reproduce it (GNS)
+            // correct the noisy velocity rather than to reproduce it (GNS); with a position
+            // correction beta, with 1 - beta of it, so it also undoes beta of the position
+            // noise
+            let keep = (1.0 - self.position_correction) as f32;
             for (x, z) in target.iter_mut().zip(&noise[(t - 1) * len..]) {
-                *x += z;
+                *x += keep * z;
             }
             let force = force_field(seq.force(meta), &self.bx, &positions[(t - 1) * len..]);
             inputs.push((positions, target, force, &seq.particle_type));
@@ -708,5 +725,38 @@ mod tests {
         for k in 0..128 {
             assert!((ta[k] + dv[k]).abs() < 1e-6, "{k}: {} vs {}", ta[k], dv[k]);
         }
+    }
+
+    #[test]
+    fn position_correction_takes_its_share_of_the_last_position_noise_off_the_target() {
+        let ds = Arc::new(lattice_dataset(8));
+        let cap = estimate_capacity(&ds.meta, &ds.train, 1, 1.5, 100).expect("capacity");
+        let batch = |beta: f64, noise: f64| {
+            BatchSource::new(ds.clone(), 6, 1, noise, 3, cap)
+                .expect("source")
+                .with_position_correction(beta)
+                .batch(0, &mut None)
+                .expect("batch")
+        };
+        let target = |beta: f64| batch(beta, 1e-3).target_acceleration.expect("target");
+        let (t0, t1, th) = (target(0.0), target(1.0), target(0.5));
+        // the last input frame's position noise n_5: the noisy minus the clean positions
+        let (noisy, clean) = (batch(0.0, 1e-3), batch(0.0, 0.0));
+        let last = 5 * cap.nodes * 2;
+        let n5: Vec<f32> = (0..128)
+            .map(|k| noisy.position_history[last + k] - clean.position_history[last + k])
+            .collect();
+        let rms = (n5.iter().map(|x| (x * x) as f64).sum::<f64>() / 128.0).sqrt();
+        assert!(rms > 5e-4, "the position noise is there: {rms}");
+        // the target (frame units) is x_target - 2 x_5 + x_4: taking beta n_5 off x_target
+        // takes beta n_5 off the target acceleration, nothing else changes
+        for k in 0..128 {
+            assert!((t1[k] - t0[k] + n5[k]).abs() < 1e-6, "{k}: beta 1");
+            assert!((th[k] - t0[k] + 0.5 * n5[k]).abs() < 1e-6, "{k}: beta 0.5");
+        }
+        // the inputs are those of beta = 0; out-of-range values are clamped
+        assert_eq!(batch(1.0, 1e-3).velocity_history, noisy.velocity_history);
+        assert_eq!(target(3.0), t1);
+        assert_eq!(target(-1.0), t0);
     }
 }

@@ -76,6 +76,13 @@ pub struct DataConfig {
     /// carries over between datasets of different speeds. Not with `noise_std`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise_relative: Option<f64>,
+    /// The share of the input noise's last position error the target asks the model to
+    /// undo per step, in `[0, 1]` (default: `0`, GNS's target: the model corrects the noisy
+    /// velocity and keeps the noisy position). Above 0 the model learns to pull disordered
+    /// particles back, a learned counterpart of particle shifting (see
+    /// [`mrflow_data::loader::BatchSource::with_position_correction`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_position_correction: Option<f64>,
     /// LagrangeBench's pushforward schedule (default: none; see
     /// [`mrflow_data::loader::Pushforward`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -282,6 +289,14 @@ impl Validate for RunConfig {
         if let Some(p) = &d.pushforward {
             p.validate().map_err(|e| e.within("data.pushforward"))?;
         }
+        if let Some(b) = d.noise_position_correction {
+            Invalid::check(
+                (0.0..=1.0).contains(&b),
+                "data.noise_position_correction",
+                b,
+                "must be between 0 and 1",
+            )?;
+        }
         if let Some(n) = d.noise_relative {
             Invalid::non_negative("data.noise_relative", n)?;
             Invalid::check(
@@ -433,6 +448,22 @@ mod tests {
         );
         let e = config("  noise_relative: -1").unwrap_err().to_string();
         assert!(e.contains("data.noise_relative"), "{e}");
+    }
+
+    #[test]
+    fn position_correction_is_a_share_between_0_and_1() {
+        assert_eq!(config("").unwrap().data.noise_position_correction, None);
+        let c = config("  noise_position_correction: 0.25").unwrap();
+        assert_eq!(c.data.noise_position_correction, Some(0.25));
+        for bad in ["1.5", "-0.1", ".nan"] {
+            let e = config(&format!("  noise_position_correction: {bad}"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("data.noise_position_correction") && e.contains("between 0 and 1"),
+                "{bad}: {e}"
+            );
+        }
     }
 
     #[test]

@@ -136,7 +136,8 @@ pub fn train_gns(
         cfg.seed,
         capacity,
     )?
-    .with_pushforward(d.pushforward.clone())?;
+    .with_pushforward(d.pushforward.clone())?
+    .with_position_correction(d.noise_position_correction.unwrap_or(0.0));
     let objective = NextAcceleration::new(cfg.model, spec)
         .with_validation(
             ds,
