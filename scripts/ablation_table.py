@@ -29,6 +29,10 @@ ORDER = [
     "correct_0.1",
     "correct_0.3",
     "correct_1",
+    "base_seed1",
+    "jitter_c0.3",
+    "jitter_c1",
+    "jitter_c0.3_noise_1e-4",
 ]
 
 

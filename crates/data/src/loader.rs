@@ -156,6 +156,9 @@ pub struct BatchSource {
     noise_std: f64,
     /// The share of the last input frame's position noise the target does not move with.
     position_correction: f64,
+    /// Standard deviation of a static position offset per particle, the same in every
+    /// input frame (box units).
+    position_jitter: f64,
     seed: u64,
     capacity: Capacity,
     pushforward: Option<Pushforward>,
@@ -278,6 +281,7 @@ impl BatchSource {
             batch_size,
             noise_std,
             position_correction: 0.0,
+            position_jitter: 0.0,
             seed,
             capacity,
             pushforward: None,
@@ -293,6 +297,33 @@ impl BatchSource {
     pub fn with_position_correction(mut self, beta: f64) -> Self {
         self.position_correction = beta.clamp(0.0, 1.0);
         self
+    }
+
+    /// The same source with static position jitter on the inputs: each particle is offset
+    /// by a normal draw of standard deviation `std` (box units), the same in every input
+    /// frame, so the velocities stay clean and only the particle arrangement is disturbed;
+    /// the target moves with the jitter as with the rest of the last frame's noise (less
+    /// the position correction's share). Non-positive or non-finite values mean none.
+    pub fn with_position_jitter(mut self, std: f64) -> Self {
+        self.position_jitter = if std.is_finite() { std.max(0.0) } else { 0.0 };
+        self
+    }
+
+    /// The position noise of one input window `[t, n, dim]`: GNS's random walk, plus the
+    /// static jitter when there is one (drawn after the walk, so a source without jitter
+    /// draws what it always drew).
+    fn input_noise(&self, rng: &mut ChaCha8Rng, t: usize, n: usize, dim: usize) -> Vec<f32> {
+        let mut noise = random_walk_noise(rng, t, n, dim, self.noise_std);
+        if self.position_jitter > 0.0 {
+            let len = n * dim;
+            for k in 0..len {
+                let z = (self.position_jitter * crate::window::standard_normal(rng)) as f32;
+                for f in 0..t {
+                    noise[f * len + k] += z;
+                }
+            }
+        }
+        noise
     }
 
     /// The same source with a pushforward schedule: windows keep room for the most unroll
@@ -338,8 +369,7 @@ impl BatchSource {
                     let seq = &self.dataset.train.sequences[sequence];
                     let len = seq.n_particles * dim;
                     let mut history = seq.positions[start * len..(start + t) * len].to_vec();
-                    let noise =
-                        random_walk_noise(&mut rng, t, seq.n_particles, dim, self.noise_std);
+                    let noise = self.input_noise(&mut rng, t, seq.n_particles, dim);
                     for (p, z) in history.iter_mut().zip(&noise) {
                         *p += z;
                     }
@@ -418,7 +448,7 @@ impl BatchSource {
             let len = seq.n_particles * dim;
             let mut positions = seq.positions[start * len..(start + t) * len].to_vec();
             let mut target = seq.frame(start + t, dim).to_vec();
-            let noise = random_walk_noise(&mut rng, t, seq.n_particles, dim, self.noise_std);
+            let noise = self.input_noise(&mut rng, t, seq.n_particles, dim);
             for (p, z) in positions.iter_mut().zip(&noise) {
                 *p += z;
             }
@@ -758,5 +788,76 @@ mod tests {
         assert_eq!(batch(1.0, 1e-3).velocity_history, noisy.velocity_history);
         assert_eq!(target(3.0), t1);
         assert_eq!(target(-1.0), t0);
+    }
+
+    #[test]
+    fn position_jitter_is_static_and_the_correction_takes_it_off_the_target() {
+        let ds = Arc::new(lattice_dataset(8));
+        let cap = estimate_capacity(&ds.meta, &ds.train, 1, 1.5, 100).expect("capacity");
+        let batch = |jitter: f64, beta: f64| {
+            BatchSource::new(ds.clone(), 6, 1, 0.0, 3, cap)
+                .expect("source")
+                .with_position_jitter(jitter)
+                .with_position_correction(beta)
+                .batch(0, &mut None)
+                .expect("batch")
+        };
+        let (clean, jittered) = (batch(0.0, 0.0), batch(2e-3, 0.0));
+        // the velocities stay clean (to the rounding of positions near 1 in f32)
+        for (a, b) in jittered
+            .velocity_history
+            .iter()
+            .zip(&clean.velocity_history)
+        {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        // every input frame is offset by the same draw, of the stated size
+        let (nodes, frame) = (cap.nodes * 2, 128);
+        let offset = |f: usize| -> Vec<f32> {
+            (0..frame)
+                .map(|k| {
+                    jittered.position_history[f * nodes + k] - clean.position_history[f * nodes + k]
+                })
+                .collect()
+        };
+        let first = offset(0);
+        for f in 1..6 {
+            for (a, b) in offset(f).iter().zip(&first) {
+                assert!((a - b).abs() < 1e-6, "frame {f}: {a} vs {b}");
+            }
+        }
+        let rms = (first.iter().map(|x| (x * x) as f64).sum::<f64>() / frame as f64).sqrt();
+        assert!(rms > 1.4e-3 && rms < 2.6e-3, "{rms}");
+        // the target moves with the jitter: the acceleration is that of the clean window
+        let (tc, tj) = (
+            clean.target_acceleration.expect("clean"),
+            jittered.target_acceleration.expect("jittered"),
+        );
+        for (a, b) in tj.iter().zip(&tc) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        // with full correction the target asks for the jitter back: -offset
+        let tf = batch(2e-3, 1.0).target_acceleration.expect("corrected");
+        for k in 0..frame {
+            assert!((tf[k] - tc[k] + first[k]).abs() < 1e-6, "{k}");
+        }
+        // no jitter draws nothing: the random-walk noise is what it was
+        let walk = |jitter: f64| {
+            BatchSource::new(ds.clone(), 6, 1, 1e-3, 3, cap)
+                .expect("source")
+                .with_position_jitter(jitter)
+                .batch(0, &mut None)
+                .expect("batch")
+                .position_history
+        };
+        assert_eq!(walk(0.0), walk(-1.0));
+        assert_eq!(
+            walk(0.0),
+            BatchSource::new(ds.clone(), 6, 1, 1e-3, 3, cap)
+                .expect("source")
+                .batch(0, &mut None)
+                .expect("batch")
+                .position_history
+        );
     }
 }

@@ -83,6 +83,13 @@ pub struct DataConfig {
     /// [`mrflow_data::loader::BatchSource::with_position_correction`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise_position_correction: Option<f64>,
+    /// Static position jitter on the inputs, box units (default: none): each particle
+    /// offset by a normal draw of this standard deviation in every input frame, so the
+    /// arrangement is disturbed and the velocities are not; with
+    /// `noise_position_correction` the model learns to undo that share of it (see
+    /// [`mrflow_data::loader::BatchSource::with_position_jitter`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_position_jitter: Option<f64>,
     /// LagrangeBench's pushforward schedule (default: none; see
     /// [`mrflow_data::loader::Pushforward`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -289,6 +296,9 @@ impl Validate for RunConfig {
         if let Some(p) = &d.pushforward {
             p.validate().map_err(|e| e.within("data.pushforward"))?;
         }
+        if let Some(j) = d.noise_position_jitter {
+            Invalid::non_negative("data.noise_position_jitter", j)?;
+        }
         if let Some(b) = d.noise_position_correction {
             Invalid::check(
                 (0.0..=1.0).contains(&b),
@@ -455,6 +465,10 @@ mod tests {
         assert_eq!(config("").unwrap().data.noise_position_correction, None);
         let c = config("  noise_position_correction: 0.25").unwrap();
         assert_eq!(c.data.noise_position_correction, Some(0.25));
+        let e = config("  noise_position_jitter: -1e-3")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("data.noise_position_jitter"), "{e}");
         for bad in ["1.5", "-0.1", ".nan"] {
             let e = config(&format!("  noise_position_correction: {bad}"))
                 .unwrap_err()

@@ -137,7 +137,8 @@ pub fn train_gns(
         capacity,
     )?
     .with_pushforward(d.pushforward.clone())?
-    .with_position_correction(d.noise_position_correction.unwrap_or(0.0));
+    .with_position_correction(d.noise_position_correction.unwrap_or(0.0))
+    .with_position_jitter(d.noise_position_jitter.unwrap_or(0.0));
     let objective = NextAcceleration::new(cfg.model, spec)
         .with_validation(
             ds,
