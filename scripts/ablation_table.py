@@ -33,6 +33,9 @@ ORDER = [
     "jitter_c0.3",
     "jitter_c1",
     "jitter_c0.3_noise_1e-4",
+    "base_seed2",
+    "correct_0.3_seed1",
+    "jitter_c0.3_seed1",
 ]
 
 

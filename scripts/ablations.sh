@@ -27,12 +27,16 @@ declare -A SETS=(
   [correct_0.3]="data.noise_position_correction=0.3"
   [correct_1]="data.noise_position_correction=1.0"
   [base_seed1]="seed=1"
+  [base_seed2]="seed=2"
+  [correct_0.3_seed1]="data.noise_position_correction=0.3 seed=1"
+  [jitter_c0.3_seed1]="data.noise_position_jitter=2.0e-3 data.noise_position_correction=0.3 seed=1"
   [jitter_c0.3]="data.noise_position_jitter=2.0e-3 data.noise_position_correction=0.3"
   [jitter_c1]="data.noise_position_jitter=2.0e-3 data.noise_position_correction=1.0"
   [jitter_c0.3_noise_1e-4]="data.noise_position_jitter=2.0e-3 data.noise_position_correction=0.3 data.noise_std=1.0e-4"
 )
 ORDER=(base no_pushforward no_warmup noise_1e-4 noise_1e-3 clip_1 batch_2 accelerations combined combined_accel
-  correct_0.1 correct_0.3 correct_1 base_seed1 jitter_c0.3 jitter_c1 jitter_c0.3_noise_1e-4)
+  correct_0.1 correct_0.3 correct_1 base_seed1 jitter_c0.3 jitter_c1 jitter_c0.3_noise_1e-4
+  base_seed2 correct_0.3_seed1 jitter_c0.3_seed1)
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=("${ORDER[@]}")
 mkdir -p "$OUT" runs/ablations
