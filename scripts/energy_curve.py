@@ -8,11 +8,11 @@ sampled with its Sinkhorn stride; this reads every step, including the last.
   python3 scripts/energy_curve.py runs/gns_tgv2d/test_full/predictions.npz \\
       --results results/learning/tgv2d_test_full_energy_curve.json"""
 import argparse
-import sys
 
 import numpy as np
 
 from provenance import write_results
+from rollouts import load_rollouts
 
 
 def energy(x, box):
@@ -28,20 +28,8 @@ def main():
     ap.add_argument("--every", type=int, default=20)
     ap.add_argument("--results")
     a = ap.parse_args()
-    try:
-        z = np.load(a.predictions)
-    except (OSError, ValueError) as e:
-        sys.exit(f"{a.predictions}: {e}")
-    keys = sorted((k for k in z.files if k.startswith("predicted_")), key=lambda k: int(k.split("_")[1]))
-    if not keys:
-        sys.exit(f"{a.predictions}: no predicted_K array (write it with rollout --out)")
     box = np.asarray(a.box)
-    ratios = []
-    for k in keys:
-        pred, true = z[k], z["truth_" + k[len("predicted_"):]]
-        if pred.shape != true.shape or pred.shape[-1] != len(box) or pred.shape[0] < 2:
-            sys.exit(f"{a.predictions}: {k} of shape {pred.shape}, truth {true.shape}, --box {len(box)}")
-        ratios.append(energy(pred, box) / energy(true, box))
+    ratios = [energy(pred, box) / energy(true, box) for pred, true in load_rollouts(a.predictions, len(box))]
     steps = min(len(r) for r in ratios)
     r = np.array([x[:steps] for x in ratios])
     # ratio k is the velocity between rolled-out frames k and k + 1: step k + 1

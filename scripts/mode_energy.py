@@ -24,6 +24,7 @@ import sys
 import numpy as np
 
 from provenance import write_results
+from rollouts import load_rollouts
 
 
 def split(x, box):
@@ -87,22 +88,11 @@ def main():
         return
     if not a.predictions:
         sys.exit("give a predictions.npz (or --self-test)")
-    try:
-        z = np.load(a.predictions)
-    except (OSError, ValueError) as e:
-        sys.exit(f"{a.predictions}: {e}")
-    keys = sorted((k for k in z.files if k.startswith("predicted_")), key=lambda k: int(k.split("_")[1]))
-    if not keys:
-        sys.exit(f"{a.predictions}: no predicted_K array (write it with rollout --out)")
     box = np.asarray(a.box)
-    per = []
-    for k in keys:
-        pred, true = z[k], z["truth_" + k[len("predicted_"):]]
-        if pred.shape != true.shape or pred.ndim != 3 or pred.shape[-1] != 2 or pred.shape[0] < 2:
-            sys.exit(f"{a.predictions}: {k} of shape {pred.shape}, truth {true.shape}: needs [T >= 2, N, 2]")
-        per.append((split(pred.astype(np.float64), box), split(true.astype(np.float64), box)))
+    rollouts = load_rollouts(a.predictions, 2)
+    per = [(split(p.astype(np.float64), box), split(t.astype(np.float64), box)) for p, t in rollouts]
     steps = min(len(p[0][0]) for p in per)
-    n_particles = z[keys[0]].shape[1]
+    n_particles = rollouts[0][0].shape[1]
     sampled = sorted(set(list(range(a.every - 1, steps, a.every)) + [steps - 1]))
     rows = []
     for s in sampled:
