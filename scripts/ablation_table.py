@@ -77,11 +77,11 @@ def row(name, d):
         "full_ekin_ratio_mean": sum(ratios) / len(ratios),
         "full_ekin_ratio_range": [min(ratios), max(ratios)],
         "commit": test["commit"],
-        **mode_at_end(d, name),
+        **mode_split(d, name),
     }
 
 
-def mode_at_end(d, name):
+def mode_split(d, name):
     """The vortex amplitude over the truth's at step 40 (later, the jitter contaminates
     the projection) and the jitter energy over the truth's at the last step."""
     path = f"{d}/{name}_mode.json"

@@ -12,13 +12,11 @@ import argparse
 import numpy as np
 
 from provenance import write_results
-from rollouts import load_rollouts
+from rollouts import frame_displacements, load_rollouts
 
 
 def energy(x, box):
-    d = x[1:] - x[:-1]
-    d -= box * np.round(d / box)
-    return (d.astype(np.float64) ** 2).sum(axis=(1, 2))
+    return (frame_displacements(x, box).astype(np.float64) ** 2).sum(axis=(1, 2))
 
 
 def main():

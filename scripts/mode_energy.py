@@ -24,14 +24,13 @@ import sys
 import numpy as np
 
 from provenance import write_results
-from rollouts import load_rollouts
+from rollouts import frame_displacements, load_rollouts
 
 
 def split(x, box):
     """Amplitude, mode energy and residual energy of every frame-to-frame velocity of the
     positions `x` `[T, N, 2]` in the periodic box `box` (`[2]`): three arrays `[T - 1]`."""
-    d = x[1:] - x[:-1]
-    d -= box * np.round(d / box)
+    d = frame_displacements(x, box)
     mid = x[:-1] + 0.5 * d
     X, Y = 2 * np.pi * mid[..., 0] / box[0], 2 * np.pi * mid[..., 1] / box[1]
     phi = np.stack([-np.cos(X) * np.sin(Y), np.sin(X) * np.cos(Y)], -1)

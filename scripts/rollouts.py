@@ -26,3 +26,11 @@ def load_rollouts(path, dim):
             sys.exit(f"{path}: {k} of shape {pred.shape}, truth {true.shape}: needs [T >= 2, N, {dim}]")
         out.append((pred, true))
     return out
+
+
+def frame_displacements(x, box):
+    """Minimum-image differences of consecutive frames of `x` `[T, N, dim]` in the periodic
+    box `box` (`[dim]`): `[T - 1, N, dim]`."""
+    d = x[1:] - x[:-1]
+    d -= box * np.round(d / box)
+    return d

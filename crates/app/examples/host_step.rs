@@ -8,6 +8,7 @@
 use std::time::Instant;
 
 use burn::tensor::Device;
+use mrflow_app::bench::Timing;
 use mrflow_layers::backprop::HostGns;
 use mrflow_layers::{DecoderKind, FusedGns, GnsConfig, WeightMode};
 use rand::{Rng, SeedableRng};
@@ -66,13 +67,10 @@ fn main() {
         ("total/inference", ""),
     ];
     for (i, (name, unit)) in names.iter().enumerate() {
-        let mut v: Vec<f64> = times.iter().map(|t| t[i]).collect();
-        v.sort_by(f64::total_cmp);
+        let t = Timing::of(times.iter().map(|t| t[i]).collect());
         println!(
             "{name}: median {:.3}{unit} ({:.3}-{:.3})",
-            v[v.len() / 2],
-            v[0],
-            v[v.len() - 1]
+            t.median, t.min, t.max
         );
     }
 }

@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use burn::optim::AdamConfig;
 use burn::tensor::Device;
+use mrflow_app::bench::Timing;
 use mrflow_app::bench::gns::{RPF_BENCHMARK_RADIUS, benchmark_spec, rpf_benchmark_state};
 use mrflow_data::loader::rollout_graph;
 use mrflow_layers::{DecoderKind, GnsConfig, WeightMode};
@@ -55,13 +56,10 @@ fn main() -> anyhow::Result<()> {
         }
     }
     for (i, name) in ["gradients", "adam", "total"].iter().enumerate() {
-        let mut v: Vec<f64> = times.iter().map(|t| t[i]).collect();
-        v.sort_by(f64::total_cmp);
+        let t = Timing::of(times.iter().map(|t| t[i]).collect());
         println!(
             "{name}: median {:.3} s ({:.3}-{:.3})",
-            v[v.len() / 2],
-            v[0],
-            v[v.len() - 1]
+            t.median, t.min, t.max
         );
     }
     Ok(())

@@ -21,7 +21,7 @@ use mrflow_graphs::{
 
 use crate::dataset::{DatasetMeta, LearnDataset, Split};
 use crate::error::DataError;
-use crate::window::{Window, random_walk_noise, windows};
+use crate::window::{Window, random_walk_noise, standard_normal, windows};
 
 /// Stream offset of the epoch shuffles (the noise uses streams `0..steps`).
 const SHUFFLE_STREAM: u64 = 1 << 62;
@@ -317,7 +317,7 @@ impl BatchSource {
         if self.position_jitter > 0.0 {
             let len = n * dim;
             for k in 0..len {
-                let z = (self.position_jitter * crate::window::standard_normal(rng)) as f32;
+                let z = (self.position_jitter * standard_normal(rng)) as f32;
                 for f in 0..t {
                     noise[f * len + k] += z;
                 }
