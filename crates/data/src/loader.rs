@@ -44,6 +44,54 @@ pub fn force_field(
     Some(out)
 }
 
+/// Per training sequence and frame, the root-mean-square speed of the frame (the
+/// minimum-image displacement from the frame before, over the particles and axes; frame 0
+/// takes frame 1's) over the mean of all frames' speeds; all ones when that mean is 0.
+fn frame_speed_scale(dataset: &LearnDataset, bx: &PeriodicBox) -> Vec<Vec<f64>> {
+    let dim = bx.dim();
+    let (lengths, periodic) = (bx.lengths(), bx.periodic());
+    let speeds: Vec<Vec<f64>> = dataset
+        .train
+        .sequences
+        .iter()
+        .map(|seq| {
+            let rms = |f: usize| {
+                let (a, b) = (seq.frame(f, dim), seq.frame(f - 1, dim));
+                let sum: f64 = a
+                    .iter()
+                    .zip(b)
+                    .enumerate()
+                    .map(|(i, (&x, &y))| {
+                        let k = i % dim;
+                        let d = mrflow_graphs::min_image(
+                            f64::from(x) - f64::from(y),
+                            lengths[k],
+                            periodic[k],
+                        );
+                        d * d
+                    })
+                    .sum();
+                (sum / a.len().max(1) as f64).sqrt()
+            };
+            let mut s: Vec<f64> = (1..seq.n_frames).map(rms).collect();
+            if let Some(&first) = s.first() {
+                s.insert(0, first);
+            }
+            s
+        })
+        .collect();
+    let count: usize = speeds.iter().map(Vec::len).sum();
+    let mean = speeds.iter().flatten().sum::<f64>() / count.max(1) as f64;
+    speeds
+        .into_iter()
+        .map(|s| {
+            s.into_iter()
+                .map(|v| if mean > 0.0 { v / mean } else { 1.0 })
+                .collect()
+        })
+        .collect()
+}
+
 /// The graph of one state for a rollout step: positions `[t, n, dim]` (oldest first), no
 /// target, the body force `force` (a trajectory's, [`crate::Sequence::force`]).
 ///
@@ -159,6 +207,10 @@ pub struct BatchSource {
     /// Standard deviation of a static position offset per particle, the same in every
     /// input frame (box units).
     position_jitter: f64,
+    /// Per training sequence and frame, the root-mean-square speed of the frame (its
+    /// displacement from the one before) over the mean of all frames: the random walk's
+    /// scale per window when the noise follows the speed.
+    speed_scale: Option<Arc<Vec<Vec<f64>>>>,
     seed: u64,
     capacity: Capacity,
     pushforward: Option<Pushforward>,
@@ -282,6 +334,7 @@ impl BatchSource {
             noise_std,
             position_correction: 0.0,
             position_jitter: 0.0,
+            speed_scale: None,
             seed,
             capacity,
             pushforward: None,
@@ -309,11 +362,38 @@ impl BatchSource {
         self
     }
 
-    /// The position noise of one input window `[t, n, dim]`: GNS's random walk, plus the
-    /// static jitter when there is one (drawn after the walk, so a source without jitter
-    /// draws what it always drew).
-    fn input_noise(&self, rng: &mut ChaCha8Rng, t: usize, n: usize, dim: usize) -> Vec<f32> {
-        let mut noise = random_walk_noise(rng, t, n, dim, self.noise_std);
+    /// The same source with a random walk whose standard deviation follows the speed of
+    /// each window: `noise_std` times the root-mean-square speed of the window's last input
+    /// frame over the mean of that speed over all training frames. A decaying flow then
+    /// sees the same noise relative to its velocities early and late (with one standard
+    /// deviation for all windows, the late frames of a decaying vortex are mostly noise),
+    /// and the average noise stays `noise_std`. The static jitter keeps its absolute size:
+    /// it disturbs the arrangement, not the velocities. Training data at rest throughout
+    /// leaves the noise as it is.
+    pub fn with_noise_following_speed(mut self, on: bool) -> Self {
+        self.speed_scale = on.then(|| Arc::new(frame_speed_scale(&self.dataset, &self.bx)));
+        self
+    }
+
+    /// The factor on the random walk of the window whose last input frame is `frame` of
+    /// training sequence `sequence` (1 unless the noise follows the speed).
+    fn noise_scale(&self, sequence: usize, frame: usize) -> f64 {
+        self.speed_scale
+            .as_ref()
+            .and_then(|s| s.get(sequence)?.get(frame).copied())
+            .unwrap_or(1.0)
+    }
+
+    /// The position noise of one input window `[t, n, dim]`: GNS's random walk (its
+    /// standard deviation `scale` times `noise_std`), plus the static jitter when there is
+    /// one (drawn after the walk, so a source without jitter draws what it always drew).
+    fn input_noise(
+        &self,
+        rng: &mut ChaCha8Rng,
+        (t, n, dim): (usize, usize, usize),
+        scale: f64,
+    ) -> Vec<f32> {
+        let mut noise = random_walk_noise(rng, t, n, dim, scale * self.noise_std);
         if self.position_jitter > 0.0 {
             let len = n * dim;
             for k in 0..len {
@@ -369,7 +449,8 @@ impl BatchSource {
                     let seq = &self.dataset.train.sequences[sequence];
                     let len = seq.n_particles * dim;
                     let mut history = seq.positions[start * len..(start + t) * len].to_vec();
-                    let noise = self.input_noise(&mut rng, t, seq.n_particles, dim);
+                    let scale = self.noise_scale(sequence, start + t - 1);
+                    let noise = self.input_noise(&mut rng, (t, seq.n_particles, dim), scale);
                     for (p, z) in history.iter_mut().zip(&noise) {
                         *p += z;
                     }
@@ -448,7 +529,8 @@ impl BatchSource {
             let len = seq.n_particles * dim;
             let mut positions = seq.positions[start * len..(start + t) * len].to_vec();
             let mut target = seq.frame(start + t, dim).to_vec();
-            let noise = self.input_noise(&mut rng, t, seq.n_particles, dim);
+            let scale = self.noise_scale(sequence, start + t - 1);
+            let noise = self.input_noise(&mut rng, (t, seq.n_particles, dim), scale);
             for (p, z) in positions.iter_mut().zip(&noise) {
                 *p += z;
             }
@@ -859,5 +941,66 @@ mod tests {
                 .expect("batch")
                 .position_history
         );
+    }
+
+    #[test]
+    fn noise_following_speed_scales_each_window_by_its_last_frame_speed() {
+        // one window (7 frames, 6 input frames): every particle drifts by c f^2 along x, so
+        // frame f moves by c (2f - 1): speeds 1, 3, 5, 7, 9, 11 (times c) for frames 1..6,
+        // frame 0 taking frame 1's; the window's last input frame is 5
+        let drifting = |accelerate: bool| {
+            let mut ds = lattice_dataset(7);
+            let seq = &mut ds.train.sequences[0];
+            let len = seq.n_particles * 2;
+            let first = seq.positions[..len].to_vec();
+            for f in 0..7 {
+                let shift = 2e-3 * if accelerate { (f * f) as f32 } else { f as f32 };
+                for (k, x) in seq.positions[f * len..(f + 1) * len].iter_mut().enumerate() {
+                    *x = if k % 2 == 0 {
+                        (first[k] + shift).rem_euclid(1.0)
+                    } else {
+                        first[k]
+                    };
+                }
+            }
+            Arc::new(ds)
+        };
+        let noise = |ds: &Arc<LearnDataset>, follow: bool| {
+            let cap = estimate_capacity(&ds.meta, &ds.train, 1, 1.5, 100).expect("capacity");
+            let batch = |std: f64| {
+                BatchSource::new(ds.clone(), 6, 1, std, 3, cap)
+                    .expect("source")
+                    .with_noise_following_speed(follow)
+                    .batch(0, &mut None)
+                    .expect("batch")
+                    .position_history
+            };
+            let (noisy, clean) = (batch(1e-3), batch(0.0));
+            noisy
+                .iter()
+                .zip(&clean)
+                .map(|(a, b)| f64::from(a - b))
+                .collect::<Vec<_>>()
+        };
+        let ds = drifting(true);
+        let (plain, follow) = (noise(&ds, false), noise(&ds, true));
+        // the same draws, scaled by 9 / mean(1, 1, 3, 5, 7, 9, 11) = 63 / 37
+        let expected = 63.0 / 37.0;
+        let mut checked = 0;
+        for (a, b) in follow.iter().zip(&plain) {
+            if b.abs() > 1e-4 {
+                assert!(
+                    (a / b - expected).abs() < 2e-3,
+                    "{a} / {b} against {expected}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 300, "the noise is there: {checked} entries");
+        // a steady drift has every frame at the mean speed: the noise is what it was
+        let steady = drifting(false);
+        for (a, b) in noise(&steady, true).iter().zip(&noise(&steady, false)) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
     }
 }

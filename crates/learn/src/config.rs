@@ -76,6 +76,12 @@ pub struct DataConfig {
     /// carries over between datasets of different speeds. Not with `noise_std`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise_relative: Option<f64>,
+    /// Scale the random walk of each window by the speed of its last input frame over the
+    /// training data's mean speed (default: `false`, one noise for every window), so a
+    /// decaying flow sees the same noise relative to its velocities early and late (see
+    /// [`mrflow_data::loader::BatchSource::with_noise_following_speed`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub noise_follows_speed: bool,
     /// The share of the input noise's last position error the target asks the model to
     /// undo per step, in `[0, 1]` (default: `0`, GNS's target: the model corrects the noisy
     /// velocity and keeps the noisy position). Above 0 the model learns to pull disordered
@@ -478,6 +484,24 @@ mod tests {
                 "{bad}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn noise_following_speed_is_off_by_default_and_a_boolean() {
+        assert!(!config("").unwrap().data.noise_follows_speed);
+        assert!(
+            config("  noise_follows_speed: true")
+                .unwrap()
+                .data
+                .noise_follows_speed
+        );
+        let e = config("  noise_follows_speed: 0.5")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("noise_follows_speed"), "{e}");
+        // off, it is left out of the written config, so older runs resume unchanged
+        let written = serde_yaml_ng::to_string(&config("").unwrap().data).expect("yaml");
+        assert!(!written.contains("noise_follows_speed"), "{written}");
     }
 
     #[test]

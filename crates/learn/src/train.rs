@@ -138,7 +138,8 @@ pub fn train_gns(
     )?
     .with_pushforward(d.pushforward.clone())?
     .with_position_correction(d.noise_position_correction.unwrap_or(0.0))
-    .with_position_jitter(d.noise_position_jitter.unwrap_or(0.0));
+    .with_position_jitter(d.noise_position_jitter.unwrap_or(0.0))
+    .with_noise_following_speed(d.noise_follows_speed);
     let objective = NextAcceleration::new(cfg.model, spec)
         .with_validation(
             ds,
