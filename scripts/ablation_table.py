@@ -11,32 +11,20 @@ import argparse
 import glob
 import json
 import os
+import subprocess
 import sys
 
 from provenance import write_results
 
-ORDER = [
-    "base",
-    "no_pushforward",
-    "no_warmup",
-    "noise_1e-4",
-    "noise_1e-3",
-    "clip_1",
-    "batch_2",
-    "accelerations",
-    "combined",
-    "combined_accel",
-    "correct_0.1",
-    "correct_0.3",
-    "correct_1",
-    "base_seed1",
-    "jitter_c0.3",
-    "jitter_c1",
-    "jitter_c0.3_noise_1e-4",
-    "base_seed2",
-    "correct_0.3_seed1",
-    "jitter_c0.3_seed1",
-]
+
+
+def variants():
+    """The variants of scripts/ablations.sh, in its order, with their changes."""
+    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "ablations.sh")
+    out = subprocess.run(["bash", script, "--list"], check=True, capture_output=True,
+                         text=True).stdout
+    return {name: sets.split() for name, _, sets in
+            (line.partition("\t") for line in out.splitlines() if line)}
 
 
 def load(path):
@@ -54,17 +42,16 @@ def energy_ratio_at(windows, step):
     return out
 
 
-def row(name, d):
+def row(name, d, sets):
     tr = load(f"{d}/{name}_train.json")
     test = load(f"{d}/{name}_test.json")
     te = test["data"]
     fu = load(f"{d}/{name}_full.json")["data"]
     last = max(s for s, _, _ in fu["windows"][0]["kinetic_energy"])
     ratios = energy_ratio_at(fu["windows"], last)
-    sets = tr["command"].split("--set ")[1:]
     return {
         "name": name,
-        "set": [s.split()[0] for s in sets],
+        "set": sets,
         "steps": tr["data"]["state"]["step"],
         "wall_s": tr["data"]["state"]["wall_s"],
         "windows": te["n_windows"],
@@ -102,15 +89,18 @@ def main():
     p.add_argument("--dir", default="results/learning/ablations")
     p.add_argument("--json", help="also write the table to this file")
     a = p.parse_args()
-    names = [n for n in ORDER if os.path.exists(f"{a.dir}/{n}_full.json")]
-    names += sorted(
+    known = variants()
+    names = [n for n in known if os.path.exists(f"{a.dir}/{n}_full.json")]
+    unknown = sorted(
         os.path.basename(f)[: -len("_full.json")]
         for f in glob.glob(f"{a.dir}/*_full.json")
-        if os.path.basename(f)[: -len("_full.json")] not in ORDER
+        if os.path.basename(f)[: -len("_full.json")] not in known
     )
+    if unknown:
+        sys.exit(f"{a.dir}: results of variants scripts/ablations.sh does not define: {unknown}")
     if not names:
         sys.exit(f"{a.dir}: no ablation result (NAME_full.json); run scripts/ablations.sh")
-    rows = [row(n, a.dir) for n in names]
+    rows = [row(n, a.dir, known[n]) for n in names]
     print("| variant | change | steps | train min | MSE5 | MSE20 (max) | MSE20 / const. vel. | "
           "full-length MSE_all | E_kin / truth at the end (range) | vortex amplitude / truth (step), jitter energy / truth at the end |")
     print("|---|---|---|---|---|---|---|---|---|---|")

@@ -7,7 +7,8 @@
 # full-length energy split into vortex and jitter, scripts/mode_energy.py); the table of
 # the note and of docs/experiments.md: python3 scripts/ablation_table.py.
 # Binaries: $BIN (default target/ci); runs under runs/ablations/NAME. Resumes: a variant
-# whose full-length result exists is skipped.
+# whose full-length result exists is skipped. --list prints each variant and its changes
+# (tab-separated, in order) and exits: scripts/ablation_table.py reads them from there.
 set -euo pipefail
 BIN=${BIN:-target/ci}
 CONFIG=configs/train/gns_tgv2d_ablation.yaml
@@ -33,10 +34,17 @@ declare -A SETS=(
   [jitter_c0.3]="data.noise_position_jitter=2.0e-3 data.noise_position_correction=0.3"
   [jitter_c1]="data.noise_position_jitter=2.0e-3 data.noise_position_correction=1.0"
   [jitter_c0.3_noise_1e-4]="data.noise_position_jitter=2.0e-3 data.noise_position_correction=0.3 data.noise_std=1.0e-4"
+  [speed_noise]="data.noise_follows_speed=true"
+  [speed_noise_seed1]="data.noise_follows_speed=true seed=1"
+  [speed_noise_jitter_c0.3]="data.noise_follows_speed=true data.noise_position_jitter=2.0e-3 data.noise_position_correction=0.3"
 )
 ORDER=(base no_pushforward no_warmup noise_1e-4 noise_1e-3 clip_1 batch_2 accelerations combined combined_accel
   correct_0.1 correct_0.3 correct_1 base_seed1 jitter_c0.3 jitter_c1 jitter_c0.3_noise_1e-4
-  base_seed2 correct_0.3_seed1 jitter_c0.3_seed1)
+  base_seed2 correct_0.3_seed1 jitter_c0.3_seed1 speed_noise speed_noise_seed1 speed_noise_jitter_c0.3)
+if [ "${1:-}" = --list ]; then
+  for name in "${ORDER[@]}"; do printf '%s\t%s\n' "$name" "${SETS[$name]}"; done
+  exit 0
+fi
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=("${ORDER[@]}")
 mkdir -p "$OUT" runs/ablations
