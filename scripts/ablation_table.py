@@ -64,7 +64,23 @@ def row(name, d, sets):
         "full_ekin_ratio_mean": sum(ratios) / len(ratios),
         "full_ekin_ratio_range": [min(ratios), max(ratios)],
         "commit": test["commit"],
+        **last_windows(te),
         **mode_split(d, name),
+    }
+
+
+def last_windows(te):
+    """The windows that start last (scripts/window_drift.py): their MSE20 over constant
+    velocity's and the kinetic energy's relative error at their end, mean over the
+    trajectories."""
+    start = max(w["start"] for w in te["windows"])
+    ws = [w for w in te["windows"] if w["start"] == start]
+    mse20 = sum(w["mse20"] for w in ws) / len(ws)
+    cv = sum(w["constant_velocity_mse20"] for w in ws) / len(ws)
+    return {
+        "last_window_start": start,
+        "last_window_mse20_over_constant_velocity": mse20 / cv,
+        "last_window_ekin_end_error": sum(w["ekin_end_error"] for w in ws) / len(ws),
     }
 
 
@@ -102,14 +118,17 @@ def main():
         sys.exit(f"{a.dir}: no ablation result (NAME_full.json); run scripts/ablations.sh")
     rows = [row(n, a.dir, known[n]) for n in names]
     print("| variant | change | steps | train min | MSE5 | MSE20 (max) | MSE20 / const. vel. | "
-          "full-length MSE_all | E_kin / truth at the end (range) | vortex amplitude / truth (step), jitter energy / truth at the end |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "last windows: MSE20 / const. vel., E_kin error | full-length MSE_all | E_kin / truth at the end (range) | vortex amplitude / truth (step), jitter energy / truth at the end |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         change = ", ".join(r["set"]) or "(the shipped recipe)"
         lo, hi = r["full_ekin_ratio_range"]
         print(f"| {r['name']} | {change} | {r['steps']} | {r['wall_s'] / 60:.1f} | "
               f"{r['mse5']:.2e} | {r['mse20']:.2e} ({r['mse20_max']:.2e}) | "
-              f"{r['mse20'] / r['constant_velocity_mse20']:.4f} | {r['full_mse_all']:.2e} | "
+              f"{r['mse20'] / r['constant_velocity_mse20']:.4f} | "
+              f"{r['last_window_mse20_over_constant_velocity']:.2f}, "
+              f"{100 * r['last_window_ekin_end_error']:+.0f}% (from {r['last_window_start']}) | "
+              f"{r['full_mse_all']:.2e} | "
               f"{r['full_ekin_ratio_mean']:.2f} ({lo:.2f}-{hi:.2f}) at step {r['full_ekin_step']} | "
               + (f"{r['vortex_amplitude_ratio']:.2f} ({r['amplitude_step']}), {r['jitter_energy_ratio']:.0f}x at step {r['mode_step']} |"
                  if "mode_step" in r else "- |"))
