@@ -15,6 +15,7 @@ import subprocess
 import sys
 
 from provenance import write_results
+from window_drift import by_start
 
 
 
@@ -73,14 +74,11 @@ def last_windows(te):
     """The windows that start last (scripts/window_drift.py): their MSE20 over constant
     velocity's and the kinetic energy's relative error at their end, mean over the
     trajectories."""
-    start = max(w["start"] for w in te["windows"])
-    ws = [w for w in te["windows"] if w["start"] == start]
-    mse20 = sum(w["mse20"] for w in ws) / len(ws)
-    cv = sum(w["constant_velocity_mse20"] for w in ws) / len(ws)
+    last = by_start(te["windows"])[-1]
     return {
-        "last_window_start": start,
-        "last_window_mse20_over_constant_velocity": mse20 / cv,
-        "last_window_ekin_end_error": sum(w["ekin_end_error"] for w in ws) / len(ws),
+        "last_window_start": last["start"],
+        "last_window_mse20_over_constant_velocity": last["mse20"] / last["constant_velocity_mse20"],
+        "last_window_ekin_end_error": last["ekin_end_error"]["mean"],
     }
 
 

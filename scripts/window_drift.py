@@ -26,11 +26,19 @@ def drift(path):
         windows = data["windows"]
     except (OSError, ValueError, KeyError, TypeError) as e:
         sys.exit(f"{path}: not a rollout result file with windows ({e})")
-    by_start = defaultdict(list)
+    return {"file": path, "steps": windows[0]["steps"] if windows else 0,
+            "by_start": by_start(windows)}
+
+
+def by_start(windows):
+    """The windows of a rollout result grouped by their first frame, in order: count, mean
+    MSE1, MSE20 and constant velocity's MSE20, and the energy error at the end (mean,
+    min-max)."""
+    groups = defaultdict(list)
     for w in windows:
-        by_start[w["start"]].append(w)
+        groups[w["start"]].append(w)
     rows = []
-    for start, ws in sorted(by_start.items()):
+    for start, ws in sorted(groups.items()):
         def mean(key):
             return sum(w[key] for w in ws) / len(ws)
         ekin = [w["ekin_end_error"] for w in ws]
@@ -42,7 +50,7 @@ def drift(path):
             "constant_velocity_mse20": mean("constant_velocity_mse20"),
             "ekin_end_error": {"mean": sum(ekin) / len(ekin), "min": min(ekin), "max": max(ekin)},
         })
-    return {"file": path, "steps": windows[0]["steps"] if windows else 0, "by_start": rows}
+    return rows
 
 
 def main():

@@ -173,7 +173,9 @@ pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation, Da
     })
 }
 
-fn displacement(
+/// The minimum-image displacement `to - from` of one particle's f32 positions, in f64
+/// (`a`, `b` scratch of the dimension).
+pub(crate) fn displacement(
     bx: &PeriodicBox,
     to: &[f32],
     from: &[f32],
