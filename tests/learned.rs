@@ -638,3 +638,60 @@ fn training_with_pushforward_runs_and_learns() {
     assert!(losses[15] < losses[6], "{losses:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn speed_scaled_training_learns_and_its_engines_agree() {
+    // the RPF spins up from rest, the case speed scaling is not meant for (its first
+    // frames have no speed to scale by): the test is of the plumbing, from the scaled
+    // statistics in model.json to the rescaled prediction on both engines
+    let _serial = training_lock();
+    let cfg = config(200, "");
+    let mut cfg_scaled = cfg.clone();
+    cfg_scaled.data.scale_by_speed = true;
+    let dir = common::temp_dir("learned-speed-scaled");
+    let s = run(&cfg_scaled, &dir, false, None);
+    assert_eq!(s.step, 200);
+    let losses = train_losses(&dir);
+    assert!(losses.iter().all(|l| l.is_finite()), "{losses:?}");
+    assert!(
+        losses[losses.len() - 1] < 0.5 * losses[0],
+        "loss {} -> {}",
+        losses[0],
+        losses[losses.len() - 1]
+    );
+    let device = common::cpu();
+    let mut sim = LearnedSimulator::load(&dir, &weights_path(&dir, 200), &device)
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    let ds = load_dataset(&cfg.data.source, 6).expect("data");
+    let bx = ds.meta.periodic_box().expect("box");
+    let c = mrflow_data::window::mean_frame_speed(&ds.train, &bx);
+    let stored = sim.spec.features.speed_reference.expect("speed scaling on");
+    assert!((stored / c - 1.0).abs() < 1e-12, "{stored} against {c}");
+    let plain = mrflow_layers::featurize::Features {
+        speed_reference: None,
+        ..sim.spec.features.clone()
+    };
+    assert_eq!(sim.spec.features.node_width(), plain.node_width() + 1);
+    // late frames (moving): the rollout of the two engines
+    let seq = &ds.test.sequences[0];
+    let start = 30 * 400;
+    let mut roll = |engine| {
+        sim.engine = engine;
+        sim.rollout(
+            &seq.positions[start..start + 6 * 400],
+            &seq.particle_type,
+            5,
+            &device,
+            |_| (),
+        )
+        .unwrap_or_else(|e| panic!("{e:#}"))
+    };
+    let (burn, fused) = (roll(Engine::Burn), roll(Engine::Fused));
+    let worst = burn
+        .iter()
+        .zip(&fused)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "engines differ by {worst}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

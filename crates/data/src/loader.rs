@@ -21,7 +21,9 @@ use mrflow_graphs::{
 
 use crate::dataset::{DatasetMeta, LearnDataset, Split};
 use crate::error::DataError;
-use crate::window::{Window, displacement, random_walk_noise, standard_normal, windows};
+use crate::window::{
+    Window, frame_speeds, mean_over_frames, random_walk_noise, standard_normal, windows,
+};
 
 /// Stream offset of the epoch shuffles (the noise uses streams `0..steps`).
 const SHUFFLE_STREAM: u64 = 1 << 62;
@@ -48,31 +50,8 @@ pub fn force_field(
 /// minimum-image displacement from the frame before, over the particles and axes; frame 0
 /// takes frame 1's) over the mean of all frames' speeds; all ones when that mean is 0.
 fn frame_speed_scale(dataset: &LearnDataset, bx: &PeriodicBox) -> Vec<Vec<f64>> {
-    let dim = bx.dim();
-    let (mut a, mut b, mut d) = (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
-    let speeds: Vec<Vec<f64>> = dataset
-        .train
-        .sequences
-        .iter()
-        .map(|seq| {
-            let mut rms = |f: usize| {
-                let (to, from) = (seq.frame(f, dim), seq.frame(f - 1, dim));
-                let mut sum = 0.0;
-                for (x1, x0) in to.chunks_exact(dim).zip(from.chunks_exact(dim)) {
-                    displacement(bx, x1, x0, &mut a, &mut b, &mut d);
-                    sum += d.iter().map(|v| v * v).sum::<f64>();
-                }
-                (sum / to.len().max(1) as f64).sqrt()
-            };
-            let mut s: Vec<f64> = (1..seq.n_frames).map(&mut rms).collect();
-            if let Some(&first) = s.first() {
-                s.insert(0, first);
-            }
-            s
-        })
-        .collect();
-    let count: usize = speeds.iter().map(Vec::len).sum();
-    let mean = speeds.iter().flatten().sum::<f64>() / count.max(1) as f64;
+    let speeds = frame_speeds(&dataset.train, bx);
+    let mean = mean_over_frames(&speeds);
     speeds
         .into_iter()
         .map(|s| {

@@ -8,7 +8,7 @@
 use rand::Rng;
 use rayon::prelude::*;
 
-use mrflow_graphs::PeriodicBox;
+use mrflow_graphs::{PeriodicBox, SPEED_SCALE_FLOOR};
 
 use crate::dataset::{AxisStats, DatasetMeta, Normalisation, Split};
 use crate::error::DataError;
@@ -120,6 +120,36 @@ impl Moments {
 /// # Errors
 /// When no sequence has three frames (no acceleration) or the box is invalid.
 pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation, DataError> {
+    scaled_statistics(meta, split, None)
+}
+
+/// [`statistics`] of the velocities and accelerations in units of their frame's speed, as
+/// a speed-scaled network reads them: the velocity into each frame and the acceleration
+/// that follows it divided by `s = max(rms / reference, SPEED_SCALE_FLOOR)`, with `rms`
+/// the root-mean-square speed of that velocity (the last input velocity of the window
+/// ending at the frame). A flow that decays geometrically is stationary in these units.
+///
+/// # Errors
+/// Those of [`statistics`], and a `reference` that is not finite and positive.
+pub fn statistics_in_speed_units(
+    meta: &DatasetMeta,
+    split: &Split,
+    reference: f64,
+) -> Result<Normalisation, DataError> {
+    if !(reference.is_finite() && reference > 0.0) {
+        return Err(DataError::unusable(
+            "speed scaling",
+            format!("the training data's mean speed is {reference}: nothing moves to scale by"),
+        ));
+    }
+    scaled_statistics(meta, split, Some(reference))
+}
+
+fn scaled_statistics(
+    meta: &DatasetMeta,
+    split: &Split,
+    reference: Option<f64>,
+) -> Result<Normalisation, DataError> {
     let bx = meta.periodic_box()?;
     let dim = meta.dim;
     let per_frame: Vec<(Moments, Moments)> = split
@@ -136,6 +166,13 @@ pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation, Da
             let mut b = vec![0.0; dim];
             let mut v_in = vec![0.0; dim];
             let mut v_out = vec![0.0; dim];
+            let scale = match reference {
+                Some(c) => {
+                    let rms = frame_rms_speed(&bx, p1, p0);
+                    (rms / c).max(SPEED_SCALE_FLOOR)
+                }
+                None => 1.0,
+            };
             for i in 0..s.n_particles {
                 let r = i * dim..(i + 1) * dim;
                 displacement(
@@ -147,10 +184,19 @@ pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation, Da
                     &mut v_in,
                 );
                 displacement(&bx, &p2[r.clone()], &p1[r], &mut a, &mut b, &mut v_out);
-                if t == 1 {
-                    vel.push(&v_in);
+                for v in v_in.iter_mut().chain(v_out.iter_mut()) {
+                    *v /= scale;
                 }
-                vel.push(&v_out);
+                if reference.is_some() {
+                    // each velocity in its own frame's speed units, as the last input
+                    // velocity is read (the last velocity of a sequence is left out)
+                    vel.push(&v_in);
+                } else {
+                    if t == 1 {
+                        vel.push(&v_in);
+                    }
+                    vel.push(&v_out);
+                }
                 let acc_i: Vec<f64> = v_out.iter().zip(&v_in).map(|(o, i)| o - i).collect();
                 acc.push(&acc_i);
             }
@@ -171,6 +217,50 @@ pub fn statistics(meta: &DatasetMeta, split: &Split) -> Result<Normalisation, Da
         velocity: vel.stats(),
         acceleration: acc.stats(),
     })
+}
+
+/// The root-mean-square speed of the displacement from frame `from` to frame `to`
+/// (`[n, dim]` positions, minimum image), over the particles and axes; 0 for no particles.
+pub fn frame_rms_speed(bx: &PeriodicBox, to: &[f32], from: &[f32]) -> f64 {
+    let dim = bx.dim();
+    let (mut a, mut b, mut d) = (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
+    let mut sum = 0.0;
+    for (x1, x0) in to.chunks_exact(dim).zip(from.chunks_exact(dim)) {
+        displacement(bx, x1, x0, &mut a, &mut b, &mut d);
+        sum += d.iter().map(|v| v * v).sum::<f64>();
+    }
+    (sum / to.len().max(1) as f64).sqrt()
+}
+
+/// Per sequence of `split` and frame, [`frame_rms_speed`] of the velocity into the frame
+/// (frame 0 takes frame 1's).
+pub fn frame_speeds(split: &Split, bx: &PeriodicBox) -> Vec<Vec<f64>> {
+    let dim = bx.dim();
+    split
+        .sequences
+        .iter()
+        .map(|seq| {
+            let mut s: Vec<f64> = (1..seq.n_frames)
+                .map(|f| frame_rms_speed(bx, seq.frame(f, dim), seq.frame(f - 1, dim)))
+                .collect();
+            if let Some(&first) = s.first() {
+                s.insert(0, first);
+            }
+            s
+        })
+        .collect()
+}
+
+/// The mean of [`frame_speeds`] over every frame of `split` (0 when it has none): the
+/// reference speed of the speed-following noise, the loss weights and speed scaling.
+pub fn mean_frame_speed(split: &Split, bx: &PeriodicBox) -> f64 {
+    mean_over_frames(&frame_speeds(split, bx))
+}
+
+/// The mean of per-frame values over every frame of every sequence (0 when there are none).
+pub(crate) fn mean_over_frames(speeds: &[Vec<f64>]) -> f64 {
+    let count: usize = speeds.iter().map(Vec::len).sum();
+    speeds.iter().flatten().sum::<f64>() / count.max(1) as f64
 }
 
 /// The minimum-image displacement `to - from` of one particle's f32 positions, in f64
@@ -311,6 +401,62 @@ mod tests {
             s.acceleration
         );
         assert!(s.acceleration.std[0] < 1e-5);
+    }
+
+    /// One particle whose velocity decays by `r` per frame from `v0`: `x_t = x0 + v0 (1 - r^t) / (1 - r)`.
+    fn decaying(x0: f32, v0: f64, r: f64, frames: usize) -> Sequence {
+        let positions = (0..frames)
+            .flat_map(|t| {
+                let x = f64::from(x0) + v0 * (1.0 - r.powi(t as i32)) / (1.0 - r);
+                [(x as f32).rem_euclid(1.0), 0.5]
+            })
+            .collect();
+        Sequence {
+            positions,
+            particle_type: vec![0],
+            n_frames: frames,
+            n_particles: 1,
+            external_force: None,
+        }
+    }
+
+    #[test]
+    fn a_decaying_flow_is_stationary_in_speed_units() {
+        // two particles' flows, one 3x the other's speed and crossing the periodic face,
+        // both decaying by r per frame: in speed units every velocity is c sqrt(2) (one
+        // particle moving along x: rms over the two axes |v| / sqrt(2)) and every
+        // acceleration c sqrt(2) (r - 1), where the plain statistics spread over 10x
+        let (r, c) = (0.9, 0.01);
+        let split = Split {
+            sequences: vec![decaying(0.3, 0.02, r, 21), decaying(0.7, 0.06, r, 21)],
+        };
+        let bx = meta(true).periodic_box().expect("box");
+        // frame speeds: v0 r^(t-1) / sqrt(2), mean over both sequences
+        let speeds = frame_speeds(&split, &bx);
+        let want = 0.06 * r.powi(4) / 2f64.sqrt();
+        assert!((speeds[1][5] / want - 1.0).abs() < 1e-3, "{}", speeds[1][5]);
+        assert_eq!(speeds[0][0], speeds[0][1]);
+        let s = statistics_in_speed_units(&meta(true), &split, c).expect("stats");
+        let v = c * 2f64.sqrt();
+        let rel = |x: f64, want: f64| (x / want - 1.0).abs();
+        assert!(rel(s.velocity.mean[0], v) < 1e-3, "{:?}", s.velocity);
+        assert!(s.velocity.std[0] < 1e-3 * v, "{:?}", s.velocity);
+        assert!(
+            rel(s.acceleration.mean[0], v * (r - 1.0)) < 2e-3,
+            "{:?}",
+            s.acceleration
+        );
+        assert!(
+            s.acceleration.std[0] < 1e-2 * v * (1.0 - r),
+            "{:?}",
+            s.acceleration
+        );
+        assert!(s.velocity.mean[1].abs() < 1e-12 && s.velocity.std[1].abs() < 1e-12);
+        let plain = statistics(&meta(true), &split).expect("stats");
+        assert!(plain.velocity.std[0] > 0.01, "{:?}", plain.velocity);
+        // a flow at rest has nothing to scale by
+        let e = statistics_in_speed_units(&meta(true), &split, 0.0).expect_err("refused");
+        assert!(e.to_string().contains("mean speed"), "{e}");
     }
 
     #[test]

@@ -48,4 +48,4 @@ pub use geometry::{PeriodicBox, min_image, min_image_within};
 pub use neighbors::{NeighborList, Radius, SearchMethod, search};
 pub use real::Real;
 pub use tensor::{BoxRows, SCATTER_CHUNK, scatter_add_rows};
-pub use tuple::{Capacity, GraphSample, GraphsTuple, HostGraph, masked_mean};
+pub use tuple::{Capacity, GraphSample, GraphsTuple, HostGraph, SPEED_SCALE_FLOOR, masked_mean};

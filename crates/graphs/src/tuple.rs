@@ -58,6 +58,11 @@ pub struct GraphSample<'a> {
     pub force: Option<&'a [f32]>,
 }
 
+/// The smallest speed scale a speed-scaled network reads a graph in, relative to the
+/// training data's mean speed: a graph at rest is read at a hundredth of that speed, not
+/// divided by zero.
+pub const SPEED_SCALE_FLOOR: f64 = 0.01;
+
 /// A padded graph on the host: the arrays of a [`GraphsTuple`], flat and row-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HostGraph {
@@ -94,6 +99,10 @@ pub struct HostGraph {
     /// `[nodes]` weight of each node in the training loss (padding 0); `None`: all 1
     /// ([`HostGraph::set_loss_weights`]).
     pub loss_weight: Option<Vec<f32>>,
+    /// `[nodes]` the root-mean-square speed of the node's graph in its last velocity frame
+    /// (over the graph's particles and axes, frame units; padding 0): the scale a
+    /// speed-scaled network reads its inputs in.
+    pub speed: Vec<f32>,
     /// `[edges]`.
     pub senders: Vec<i32>,
     /// `[edges]`.
@@ -148,6 +157,7 @@ impl HostGraph {
             target_acceleration: has_target.then(|| vec![0.0; cap * dim]),
             force: has_force.then(|| vec![0.0; cap * dim]),
             loss_weight: None,
+            speed: vec![0.0; cap],
             senders: Vec::new(),
             receivers: Vec::new(),
             edge_mask: Vec::new(),
@@ -243,6 +253,11 @@ impl HostGraph {
         if let (Some(fs), Some(fd)) = (s.force, self.force.as_mut()) {
             fd[off * dim..(off + n) * dim].copy_from_slice(fs);
         }
+        let last =
+            &self.velocity_history[((t - 2) * cap + off) * dim..((t - 2) * cap + off + n) * dim];
+        let sum: f64 = last.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
+        let rms = (sum / (n * dim).max(1) as f64).sqrt() as f32;
+        self.speed[off..off + n].fill(rms);
     }
 
     /// The edges of sample `s` (radius search on its current frame), shifted to its node
@@ -312,6 +327,7 @@ impl HostGraph {
             target_acceleration: self.target_acceleration.as_deref().map(f2),
             force: self.force.as_deref().map(f2),
             loss_weight: self.loss_weight.as_deref().map(f1),
+            speed: f1(&self.speed),
             latent: None,
             acceleration_mean: None,
             acceleration_cov: None,
@@ -431,6 +447,9 @@ pub struct GraphsTuple {
     pub force: Option<Tensor<2>>,
     /// `[nodes]` weight of each node in the training loss; `None`: all 1.
     pub loss_weight: Option<Tensor<1>>,
+    /// `[nodes]` the root-mean-square speed of the node's graph in its last velocity frame
+    /// ([`HostGraph::speed`]).
+    pub speed: Tensor<1>,
     /// `[nodes, latent]`, set by an encoder.
     pub latent: Option<Tensor<2>>,
     /// `[nodes, dim]`, set by a decoder.
@@ -625,6 +644,53 @@ mod tests {
                 .contains("positions has 10 values, expected 12"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn each_graph_carries_the_rms_speed_of_its_last_frame_across_the_seam() {
+        // graph a: velocities (0.1, 0) and (0, -0.2) in the last frame (the first differs);
+        // graph b: one particle crossing x = 1 by +0.1, one at rest
+        let a = [
+            0.2, 0.2, 0.6, 0.6, // frame 0
+            0.25, 0.2, 0.6, 0.5, // frame 1
+            0.35, 0.2, 0.6, 0.3, // frame 2
+        ];
+        let b = [
+            0.9, 0.5, 0.3, 0.3, //
+            0.95, 0.5, 0.3, 0.3, //
+            0.05, 0.5, 0.3, 0.3,
+        ];
+        let types = [0, 0];
+        let sample = |positions| GraphSample {
+            positions,
+            n_frames: 3,
+            particle_type: &types,
+            mass: None,
+            is_coarse: None,
+            target: None,
+            force: None,
+        };
+        let cap = Capacity {
+            nodes: 6,
+            edges: 16,
+        };
+        let g = HostGraph::build(&[sample(&a[..]), sample(&b[..])], &unit_box(true), 0.1, cap)
+            .expect("build");
+        let (sa, sb) = ((0.05f64 / 4.0).sqrt(), (0.01f64 / 4.0).sqrt());
+        let expect = [sa, sa, sb, sb, 0.0, 0.0];
+        for (k, (got, want)) in g.speed.iter().zip(expect).enumerate() {
+            assert!(
+                (f64::from(*got) - want).abs() < 1e-6,
+                "node {k}: {got} against {want}"
+            );
+        }
+        let up: Vec<f32> = g
+            .to_device(&Device::flex())
+            .speed
+            .into_data()
+            .try_to_vec()
+            .expect("f32");
+        assert_eq!(up, g.speed);
     }
 
     #[test]

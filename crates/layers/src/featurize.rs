@@ -6,7 +6,8 @@
 //! change a flow that spins up or brakes is made of, which the velocity history shows only
 //! as a small fraction of its normalised values); a one-hot particle type when the
 //! dataset has more than one type; a one-hot resolution when the scene is multi-resolution;
-//! the external force when the scene has one; the clipped distances to the box's faces
+//! the external force when the scene has one; `ln s`, the graph's speed scale, when the
+//! inputs are read in units of the graph's speed; the clipped distances to the box's faces
 //! along open (non-periodic) axes only, i.e. only when the scene has walls. Edges: the
 //! minimum-image displacement `(x_s - x_r) / R` and its norm. Velocities and displacements
 //! are differences, so the features are invariant under translation; those built from
@@ -15,7 +16,7 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use mrflow_graphs::{BoxRows, GraphsTuple};
+use mrflow_graphs::{BoxRows, GraphsTuple, SPEED_SCALE_FLOOR};
 
 /// Which features to build, decided from the dataset.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -42,6 +43,14 @@ pub struct Features {
     pub periodic: Vec<bool>,
     /// Connectivity radius `R` (length units).
     pub radius: f64,
+    /// Speed scaling: the training data's mean frame speed `c` (frame units,
+    /// root-mean-square over particles and axes). Each graph is read in units of its own
+    /// speed `s = max(speed / c, SPEED_SCALE_FLOOR)` (its [`GraphsTuple::speed`]): the
+    /// velocity history and accelerations divided by `s`, `ln s` one more node feature,
+    /// the target acceleration divided by `s` ([`Features::target`]) and the prediction
+    /// multiplied by it ([`Features::acceleration`]). `None` (the default): off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_reference: Option<f64>,
 }
 
 impl Features {
@@ -60,6 +69,9 @@ impl Features {
         }
         if self.external_force {
             w += self.dim;
+        }
+        if self.speed_reference.is_some() {
+            w += 1;
         }
         w + 2 * self.open_axes().len()
     }
@@ -132,6 +144,42 @@ impl Normaliser {
 }
 
 impl Features {
+    /// The speed scale `s` of each node's graph, `[nodes, 1]`, when speed scaling is on.
+    pub fn speed_scale(&self, g: &GraphsTuple) -> Option<Tensor<2>> {
+        let c = self.speed_reference?;
+        let [n] = g.speed.dims();
+        Some(
+            (g.speed.clone() / c)
+                .clamp_min(SPEED_SCALE_FLOOR)
+                .reshape([n, 1]),
+        )
+    }
+
+    /// The network's target for the accelerations `a` of `g` (frame units): normalised,
+    /// in units of the graph's speed when speed scaling is on.
+    ///
+    /// # Shapes
+    /// `[nodes, dim] -> [nodes, dim]`.
+    pub fn target(&self, g: &GraphsTuple, norm: &Normaliser, a: Tensor<2>) -> Tensor<2> {
+        match self.speed_scale(g) {
+            Some(s) => norm.normalise_acceleration(a / s),
+            None => norm.normalise_acceleration(a),
+        }
+    }
+
+    /// The accelerations (frame units) of the network's output for `g`: the inverse of
+    /// [`Features::target`].
+    ///
+    /// # Shapes
+    /// `[nodes, dim] -> [nodes, dim]`.
+    pub fn acceleration(&self, g: &GraphsTuple, norm: &Normaliser, out: Tensor<2>) -> Tensor<2> {
+        let a = norm.denormalise_acceleration(out);
+        match self.speed_scale(g) {
+            Some(s) => a * s,
+            None => a,
+        }
+    }
+
     /// Node features.
     ///
     /// # Shapes
@@ -149,9 +197,14 @@ impl Features {
             self.dim
         );
         let device = g.velocity_history.device();
+        let scale = self.speed_scale(g); // [n, 1]
+        let history = match &scale {
+            Some(s) => g.velocity_history.clone() / s.clone().reshape([1, n, 1]),
+            None => g.velocity_history.clone(),
+        };
         let mean = Normaliser::row(&norm.velocity_mean, &device).reshape([1, 1, d]);
         let std = Normaliser::row(&norm.velocity_std, &device).reshape([1, 1, d]);
-        let v = (g.velocity_history.clone() - mean) / std; // [t-1, n, d]
+        let v = (history.clone() - mean) / std; // [t-1, n, d]
         let mut parts = vec![v.swap_dims(0, 1).reshape([n, t1 * d])]; // [n, (t-1) d]
         let k = self.n_accelerations;
         if k > 0 {
@@ -159,7 +212,7 @@ impl Features {
                 k < t1,
                 "{k} accelerations need more than {t1} velocities in the history"
             );
-            let h = &g.velocity_history;
+            let h = &history;
             let a = h.clone().slice(s![t1 - k..t1]) - h.clone().slice(s![t1 - k - 1..t1 - 1]);
             let mean = Normaliser::row(&norm.acceleration_mean, &device).reshape([1, 1, d]);
             let std = Normaliser::row(&norm.acceleration_std, &device).reshape([1, 1, d]);
@@ -176,6 +229,9 @@ impl Features {
         if self.resolution {
             let c = g.is_coarse.clone().reshape([n, 1]);
             parts.push(Tensor::cat(vec![c.clone().neg() + 1.0, c], 1));
+        }
+        if let Some(s) = scale {
+            parts.push(s.log());
         }
         if self.external_force {
             parts.push(
@@ -238,6 +294,7 @@ mod tests {
             bounds: vec![[0.0, 1.0], [0.0, 1.0]],
             periodic: vec![periodic, true],
             radius: 0.2,
+            speed_reference: None,
         }
     }
 
@@ -281,13 +338,18 @@ mod tests {
 
     /// Three frames of three particles; particle 0 near the x = 0 face.
     fn frames(shift: [f32; 2]) -> Vec<f32> {
+        frames_at_speed(shift, 1.0)
+    }
+
+    /// [`frames`] with every displacement `k` times as large.
+    fn frames_at_speed(shift: [f32; 2], k: f32) -> Vec<f32> {
         let base = [[0.05, 0.5], [0.15, 0.55], [0.6, 0.4]];
         let vel = [[0.01, 0.0], [-0.01, 0.02], [0.0, -0.01]];
         (0..3)
             .flat_map(|t| {
                 (0..3).flat_map(move |i| {
                     [0, 1].map(|a| {
-                        (base[i][a] + vel[i][a] * t as f32 * (1.0 + 0.1 * t as f32) + shift[a])
+                        (base[i][a] + k * vel[i][a] * t as f32 * (1.0 + 0.1 * t as f32) + shift[a])
                             .rem_euclid(1.0)
                     })
                 })
@@ -383,6 +445,80 @@ mod tests {
                 assert_eq!(&e[k * 3..k * 3 + 3], &[0.0, 0.0, 0.0]);
             }
         }
+    }
+
+    #[test]
+    fn speed_scaling_reads_a_faster_copy_of_a_flow_as_the_same_flow() {
+        // frames() moves particle i by vel_i * t * (1 + 0.1 t): last velocity 1.3 vel_i,
+        // rms over the particles and axes 1.3 sqrt(7e-4 / 6); the copy moves 3x as far
+        let c = 0.004;
+        let f = Features {
+            n_accelerations: 1,
+            speed_reference: Some(c),
+            ..features(true, 1, false)
+        };
+        assert_eq!(f.node_width(), 7);
+        let norm = Normaliser::new(
+            (&[0.0, 0.0], &[0.5, 0.7]),
+            (&[0.01, -0.02], &[0.1, 0.2]),
+            0.0,
+        );
+        let types = [0, 0, 0];
+        let slow = graph(&frames_at_speed([0.0, 0.0], 1.0), &types, true);
+        let fast = graph(&frames_at_speed([0.0, 0.0], 3.0), &types, true);
+        let (a, b) = (to_vec(f.nodes(&slow, &norm)), to_vec(f.nodes(&fast, &norm)));
+        let ln_s = (1.3 * (7e-4f64 / 6.0).sqrt() / c).ln();
+        for i in 0..3 {
+            for k in 0..6 {
+                let (x, y) = (a[i * 7 + k], b[i * 7 + k]);
+                assert!(
+                    (x - y).abs() < 1e-4,
+                    "node {i} feature {k}: {x} against {y}"
+                );
+            }
+            assert!(
+                (f64::from(a[i * 7 + 6]) - ln_s).abs() < 1e-4,
+                "{}",
+                a[i * 7 + 6]
+            );
+            assert!(
+                (f64::from(b[i * 7 + 6]) - ln_s - 3f64.ln()).abs() < 1e-4,
+                "{}",
+                b[i * 7 + 6]
+            );
+        }
+        // the target of 3x the acceleration in the fast copy is the slow one's, and the
+        // prediction maps back to 3x the acceleration
+        let n = slow.node_capacity();
+        let acc: Vec<f32> = (0..n * 2).map(|k| 1e-3 * (k as f32 - 3.0)).collect();
+        let rows =
+            |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [n, 2]), &Device::flex());
+        let t_slow = to_vec(f.target(&slow, &norm, rows(acc.clone())));
+        let t_fast = to_vec(f.target(&fast, &norm, rows(acc.iter().map(|x| 3.0 * x).collect())));
+        for k in 0..6 {
+            assert!(
+                (t_slow[k] - t_fast[k]).abs() < 1e-4,
+                "{k}: {} against {}",
+                t_slow[k],
+                t_fast[k]
+            );
+        }
+        let back = to_vec(f.acceleration(&fast, &norm, rows(t_fast)));
+        for k in 0..6 {
+            assert!(
+                (back[k] - 3.0 * acc[k]).abs() < 1e-6,
+                "{k}: {} against {}",
+                back[k],
+                3.0 * acc[k]
+            );
+        }
+        // off, the target is the plain normalisation
+        let plain = Features {
+            speed_reference: None,
+            ..f.clone()
+        };
+        let t_plain = to_vec(plain.target(&slow, &norm, rows(acc.clone())));
+        assert!((t_plain[0] - (acc[0] - 0.01) / 0.1).abs() < 1e-6);
     }
 
     #[test]

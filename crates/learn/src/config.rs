@@ -82,6 +82,17 @@ pub struct DataConfig {
     /// [`mrflow_data::loader::BatchSource::with_noise_following_speed`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub noise_follows_speed: bool,
+    /// Read each graph's inputs and predict its acceleration in units of the graph's own
+    /// speed (default: `false`): the velocity history is divided by `s`, the RMS speed of
+    /// the last input frame over the training data's mean, `ln s` is one more node
+    /// feature, and the predicted acceleration is multiplied by `s` (the normalisation
+    /// statistics are those of the scaled training data). A decaying flow's late, slow
+    /// frames then look to the network like its early ones, and its errors shrink with
+    /// the flow. For flows whose speed sets their accelerations (a decaying vortex); not
+    /// for a flow spun up from rest by a body force, whose first frames have no speed to
+    /// scale by. Mean decoder only (see [`mrflow_layers::featurize::Features::speed_reference`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub scale_by_speed: bool,
     /// Weight each training window's loss by the speed of its last input frame (over the
     /// training data's mean speed) to the power `-loss_speed_power`, the weights scaled to
     /// mean 1 over the training windows (default: none, every window weighs 1). With `2`
@@ -335,6 +346,14 @@ impl Validate for RunConfig {
                 "weights the mean decoder's MSE; model.decoder.kind must be mean",
             )?;
         }
+        if d.scale_by_speed {
+            Invalid::check(
+                self.model.decoder == mrflow_layers::DecoderKind::Mean,
+                "data.scale_by_speed",
+                true,
+                "scales the mean decoder's acceleration; model.decoder.kind must be mean",
+            )?;
+        }
         if let Some(n) = d.noise_relative {
             Invalid::non_negative("data.noise_relative", n)?;
             Invalid::check(
@@ -551,6 +570,28 @@ mod tests {
         );
         let written = serde_yaml_ng::to_string(&config("").unwrap().data).expect("yaml");
         assert!(!written.contains("loss_speed_power"), "{written}");
+    }
+
+    #[test]
+    fn speed_scaling_is_off_by_default_and_for_the_mean_decoder() {
+        assert!(!config("").unwrap().data.scale_by_speed);
+        assert!(
+            config("  scale_by_speed: true")
+                .unwrap()
+                .data
+                .scale_by_speed
+        );
+        let gaussian = "data:\n  source: {format: mrflow, path: d}\n  scale_by_speed: true\n\
+                        model: {decoder: {kind: gaussian}}\nschedule: {steps: 100}\n";
+        let e = RunConfig::from_yaml(gaussian, Path::new("c.yaml"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("data.scale_by_speed") && e.contains("mean"),
+            "{e}"
+        );
+        let written = serde_yaml_ng::to_string(&config("").unwrap().data).expect("yaml");
+        assert!(!written.contains("scale_by_speed"), "{written}");
     }
 
     #[test]

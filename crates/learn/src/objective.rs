@@ -137,7 +137,9 @@ impl NextAcceleration {
     /// The loss of the network's output `out` for batch `g` (weighted per node when the
     /// batch carries loss weights, mean decoder only: the config refuses the others).
     fn loss_of(&self, out: GnsOutput, g: &GraphsTuple) -> Tensor<1> {
-        let target = self.spec.normaliser.normalise_acceleration(
+        let target = self.spec.features.target(
+            g,
+            &self.spec.normaliser,
             g.target_acceleration
                 .clone()
                 .expect("a training batch carries its target (BatchSource always sets it)"),

@@ -258,7 +258,10 @@ impl LearnedSimulator {
             }
             None => forward(&self.spec, model, &g),
         };
-        let acc = self.spec.normaliser.denormalise_acceleration(out.mean);
+        let acc = self
+            .spec
+            .features
+            .acceleration(&g, &self.spec.normaliser, out.mean);
         let acc: Vec<f32> = acc
             .into_data()
             .convert::<f32>()

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use mrflow_data::window::statistics;
+use mrflow_data::window::{mean_frame_speed, statistics, statistics_in_speed_units};
 use mrflow_data::{DatasetMeta, LearnDataset, Normalisation};
 use mrflow_layers::featurize::{Features, Normaliser};
 use serde::{Deserialize, Serialize};
@@ -28,7 +28,8 @@ pub struct ModelSpec {
     /// The normalisation the network was trained with (statistics combined with the
     /// training noise).
     pub normaliser: Normaliser,
-    /// The training split's statistics (before combining with the noise).
+    /// The training split's statistics (before combining with the noise; in units of each
+    /// frame's speed with speed scaling).
     pub stats: Normalisation,
     /// The dataset's metadata (box, frame time, radius, force).
     pub meta: DatasetMeta,
@@ -46,8 +47,18 @@ impl ModelSpec {
         ds: &LearnDataset,
         edges_per_node: f64,
     ) -> Result<Self, LearnError> {
-        let stats = statistics(&ds.meta, &ds.train)?;
         let meta = &ds.meta;
+        // speed scaling reads every frame in units of its own speed: the statistics are
+        // those of the scaled data
+        let speed_reference = if cfg.data.scale_by_speed {
+            Some(mean_frame_speed(&ds.train, &meta.periodic_box()?))
+        } else {
+            None
+        };
+        let stats = match speed_reference {
+            Some(c) => statistics_in_speed_units(meta, &ds.train, c)?,
+            None => statistics(meta, &ds.train)?,
+        };
         let n_types = ds
             .train
             .sequences
@@ -66,6 +77,7 @@ impl ModelSpec {
             bounds: meta.bounds.clone(),
             periodic: meta.periodic.clone(),
             radius: meta.connectivity_radius,
+            speed_reference,
         };
         let normaliser = Normaliser::new(
             (&stats.velocity.mean, &stats.velocity.std),

@@ -149,6 +149,14 @@ pub fn train_gns(
             "loss weights by speed (mean 1 over the training windows)"
         );
     }
+    if let Some(c) = spec.features.speed_reference {
+        tracing::info!(
+            reference = c,
+            velocity_std = ?spec.stats.velocity.std,
+            acceleration_std = ?spec.stats.acceleration.std,
+            "inputs and accelerations in units of each graph's speed (statistics of the scaled data)"
+        );
+    }
     let objective = NextAcceleration::new(cfg.model, spec)
         .with_validation(
             ds,

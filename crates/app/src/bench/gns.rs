@@ -119,6 +119,7 @@ pub fn benchmark_spec(
         bounds: meta.bounds.clone(),
         periodic: meta.periodic.clone(),
         radius: meta.connectivity_radius,
+        speed_reference: None,
     };
     let (vel_std, acc_std) = ([0.03, 0.001], [6e-4, 3e-4]);
     let normaliser = Normaliser::new((&[0.0, 0.0], &vel_std), (&[0.0, 0.0], &acc_std), 3e-4);
