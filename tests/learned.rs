@@ -672,9 +672,9 @@ fn speed_scaled_training_learns_and_its_engines_agree() {
         ..sim.spec.features.clone()
     };
     assert_eq!(sim.spec.features.node_width(), plain.node_width() + 1);
-    // late frames (moving): the rollout of the two engines
+    // the test split's last frames (the flow moving): the rollout of the two engines
     let seq = &ds.test.sequences[0];
-    let start = 30 * 400;
+    let start = (seq.n_frames - 6) * 400;
     let mut roll = |engine| {
         sim.engine = engine;
         sim.rollout(
