@@ -342,11 +342,16 @@ mod tests {
 
     /// One particle moving with constant acceleration a per frame^2 from x0, v0.
     fn ballistic(x0: f32, v0: f32, a: f32, frames: usize) -> Sequence {
+        along_x(frames, |t| {
+            let t = t as f32;
+            x0 + v0 * t + 0.5 * a * t * t
+        })
+    }
+
+    /// One particle at `x(t)` along x (wrapped into the unit box), y = 0.5.
+    fn along_x(frames: usize, x: impl Fn(usize) -> f32) -> Sequence {
         let positions = (0..frames)
-            .flat_map(|t| {
-                let t = t as f32;
-                [(x0 + v0 * t + 0.5 * a * t * t).rem_euclid(1.0), 0.5]
-            })
+            .flat_map(|t| [x(t).rem_euclid(1.0), 0.5])
             .collect();
         Sequence {
             positions,
@@ -405,19 +410,9 @@ mod tests {
 
     /// One particle whose velocity decays by `r` per frame from `v0`: `x_t = x0 + v0 (1 - r^t) / (1 - r)`.
     fn decaying(x0: f32, v0: f64, r: f64, frames: usize) -> Sequence {
-        let positions = (0..frames)
-            .flat_map(|t| {
-                let x = f64::from(x0) + v0 * (1.0 - r.powi(t as i32)) / (1.0 - r);
-                [(x as f32).rem_euclid(1.0), 0.5]
-            })
-            .collect();
-        Sequence {
-            positions,
-            particle_type: vec![0],
-            n_frames: frames,
-            n_particles: 1,
-            external_force: None,
-        }
+        along_x(frames, |t| {
+            (f64::from(x0) + v0 * (1.0 - r.powi(t as i32)) / (1.0 - r)) as f32
+        })
     }
 
     #[test]

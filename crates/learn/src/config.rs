@@ -559,17 +559,24 @@ mod tests {
                 "{bad}: {e}"
             );
         }
-        let gaussian = "data:\n  source: {format: mrflow, path: d}\n  loss_speed_power: 2\n\
-                        model: {decoder: {kind: gaussian}}\nschedule: {steps: 100}\n";
-        let e = RunConfig::from_yaml(gaussian, Path::new("c.yaml"), &[])
-            .unwrap_err()
-            .to_string();
+        let e = with_the_gaussian_decoder("  loss_speed_power: 2");
         assert!(
             e.contains("data.loss_speed_power") && e.contains("mean"),
             "{e}"
         );
         let written = serde_yaml_ng::to_string(&config("").unwrap().data).expect("yaml");
         assert!(!written.contains("loss_speed_power"), "{written}");
+    }
+
+    /// The error of a config with `data_line` under `data:` and the Gaussian decoder.
+    fn with_the_gaussian_decoder(data_line: &str) -> String {
+        let yaml = format!(
+            "data:\n  source: {{format: mrflow, path: d}}\n{data_line}\n\
+             model: {{decoder: {{kind: gaussian}}}}\nschedule: {{steps: 100}}\n"
+        );
+        RunConfig::from_yaml(&yaml, Path::new("c.yaml"), &[])
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
@@ -581,11 +588,7 @@ mod tests {
                 .data
                 .scale_by_speed
         );
-        let gaussian = "data:\n  source: {format: mrflow, path: d}\n  scale_by_speed: true\n\
-                        model: {decoder: {kind: gaussian}}\nschedule: {steps: 100}\n";
-        let e = RunConfig::from_yaml(gaussian, Path::new("c.yaml"), &[])
-            .unwrap_err()
-            .to_string();
+        let e = with_the_gaussian_decoder("  scale_by_speed: true");
         assert!(
             e.contains("data.scale_by_speed") && e.contains("mean"),
             "{e}"
