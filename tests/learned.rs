@@ -181,11 +181,7 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
         .unwrap_or_else(|e| panic!("{e:#}"))
     };
     let (burn, fused) = (run(Engine::Burn), run(Engine::Fused));
-    let worst = burn
-        .iter()
-        .zip(&fused)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let worst = largest_difference(&burn, &fused);
     println!("fused vs burn engine, 10 steps: largest position difference {worst:e}");
     assert!(worst < 1e-5, "engines differ by {worst}");
     // a rollout that blows up stops with the step: an acceleration scale beyond f32
@@ -203,6 +199,14 @@ fn training_reduces_the_loss_and_the_rollout_beats_constant_velocity() {
         err.to_string().contains("non-finite position at step 0"),
         "{err}"
     );
+}
+
+/// The largest absolute difference between two equally long arrays.
+fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
 }
 
 /// The parameter values of a run's checkpoint.
@@ -371,11 +375,7 @@ fn training_and_rollout_on_wgpu_match_the_cpu() {
         .unwrap_or_else(|e| panic!("{e:#}"))
     };
     let (p, q) = (step(&common::cpu()), step(&gpu));
-    let worst = p
-        .iter()
-        .zip(&q)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max);
+    let worst = largest_difference(&p, &q);
     assert!(worst < 1e-5, "positions differ by {worst}");
 }
 
@@ -687,11 +687,7 @@ fn speed_scaled_training_learns_and_its_engines_agree() {
         .unwrap_or_else(|e| panic!("{e:#}"))
     };
     let (burn, fused) = (roll(Engine::Burn), roll(Engine::Fused));
-    let worst = burn
-        .iter()
-        .zip(&fused)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let worst = largest_difference(&burn, &fused);
     assert!(worst < 1e-5, "engines differ by {worst}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -16,7 +16,8 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use mrflow_graphs::{
-    BodyForce, Capacity, GraphSample, HostGraph, PeriodicBox, Radius, SearchMethod, search,
+    BodyForce, Capacity, GraphSample, HostGraph, PeriodicBox, Radius, SPEED_SCALE_FLOOR,
+    SearchMethod, search,
 };
 
 use crate::dataset::{DatasetMeta, LearnDataset, Split};
@@ -356,7 +357,7 @@ impl BatchSource {
     }
 
     /// The same source with each window's loss weighted by the speed of its model input's
-    /// last frame to the power `-p`: `(max(s, 0.01))^-p` for the frame's root-mean-square
+    /// last frame to the power `-p`: `(max(s, SPEED_SCALE_FLOOR))^-p` (0.01) for the frame's root-mean-square
     /// speed `s` over the training frames' mean speed (the floor keeps a frame at rest
     /// finite), scaled so the weights average 1 over the training windows. With `p = 2`
     /// the loss is the acceleration's error relative to the flow's speed: the late frames
@@ -377,7 +378,11 @@ impl BatchSource {
         };
         let raw: Vec<Vec<f64>> = frame_speed_scale(&self.dataset, &self.bx)
             .into_iter()
-            .map(|s| s.into_iter().map(|v| v.max(0.01).powf(-p)).collect())
+            .map(|s| {
+                s.into_iter()
+                    .map(|v| v.max(SPEED_SCALE_FLOOR).powf(-p))
+                    .collect()
+            })
             .collect();
         // the mean over the windows' last input frames (a pushforward window's input can
         // end up to max_unroll frames later; the mean is over the frames without unroll)

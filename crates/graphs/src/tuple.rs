@@ -58,9 +58,9 @@ pub struct GraphSample<'a> {
     pub force: Option<&'a [f32]>,
 }
 
-/// The smallest speed scale a speed-scaled network reads a graph in, relative to the
-/// training data's mean speed: a graph at rest is read at a hundredth of that speed, not
-/// divided by zero.
+/// The smallest speed, relative to the training data's mean, that the speed-dependent
+/// training options use (speed scaling, the loss weights by speed): a graph at rest is
+/// read at a hundredth of the mean speed, not divided by zero.
 pub const SPEED_SCALE_FLOOR: f64 = 0.01;
 
 /// A padded graph on the host: the arrays of a [`GraphsTuple`], flat and row-major.
