@@ -11,6 +11,10 @@
 # divergence every 40th step and the windows every 5th: at 2,500 particles one
 # evaluation takes seconds here, and the 200 windows' 800 took most of an hour.
 # SHIFT_WINDOWS=1 also rolls the windows out with the shift (another hour).
+# WINDOWS_METRICS_STRIDE (default 5) and FULL_METRICS_STRIDE (default 40) set those strides;
+# a session that must also generate the family can take 20 and 119 (one Sinkhorn a window,
+# one a trajectory: the full-length energy curve is read from the predictions at every step
+# whatever the stride).
 # Result files (NAME: $NAME, default tgv2d_test50; another run needs its own, e.g.
 # NAME=tgv2d_jitter_test50): results/learning/NAME{,_shift}.json, NAME{,_shift}_full.json,
 # *_full_energy_curve.json, *_full_mode_energy.json, NAME_window_drift.json,
@@ -24,6 +28,8 @@ DATA=data/tgv2d_test50
 OUT=results/learning
 NAME=${NAME:-tgv2d_test50}
 NO_SHIFT_TRAJECTORIES=${NO_SHIFT_TRAJECTORIES:-10}
+WINDOWS_METRICS_STRIDE=${WINDOWS_METRICS_STRIDE:-5}
+FULL_METRICS_STRIDE=${FULL_METRICS_STRIDE:-40}
 if [ ! -f results/family_tgv2d_test50.json ] || ! grep -q '"outcome": "complete"' results/family_tgv2d_test50.json; then
   resume=()
   [ -e "$DATA/family.json" ] && resume=(--resume)
@@ -34,14 +40,14 @@ windows() { # VARIANT [ROLLOUT ARGS...]
   local variant=$1
   shift
   [ -f "$OUT/${NAME}$variant.json" ] ||
-    "$BIN/rollout" "$RUN" --data "$DATA" --split test --steps 20 --metrics-stride 5 --quiet \
+    "$BIN/rollout" "$RUN" --data "$DATA" --split test --steps 20 --metrics-stride "$WINDOWS_METRICS_STRIDE" --quiet \
       "$@" --out "$RUN/test50_windows$variant" --results "$OUT/${NAME}$variant.json"
 }
 full() { # VARIANT [ROLLOUT ARGS...]
   local variant=$1
   shift
   [ -f "$OUT/${NAME}${variant}_full.json" ] ||
-    "$BIN/rollout" "$RUN" --data "$DATA" --split test --metrics-stride 40 --quiet \
+    "$BIN/rollout" "$RUN" --data "$DATA" --split test --metrics-stride "$FULL_METRICS_STRIDE" --quiet \
       "$@" --out "$RUN/test50_full$variant" --results "$OUT/${NAME}${variant}_full.json"
   python3 scripts/energy_curve.py "$RUN/test50_full$variant/predictions.npz" \
     --results "$OUT/${NAME}${variant}_full_energy_curve.json" >/dev/null

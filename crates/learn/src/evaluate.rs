@@ -93,8 +93,9 @@ pub struct WindowReport {
     /// `(step, predicted, true)` kinetic energy every `metrics_stride` steps (LagrangeBench's
     /// normalisation, see [`mrflow_metrics::kinetic_energy`]).
     pub kinetic_energy: Vec<(usize, f64, f64)>,
-    /// Predicted over true kinetic energy at the last sampled step, minus one (the
-    /// stability measure of a full-length rollout; NaN when the truth has no energy).
+    /// Predicted over true kinetic energy at the last step, minus one, whatever the metrics
+    /// stride (the stability measure of a full-length rollout; NaN when the truth has no
+    /// energy).
     pub ekin_end_error: f64,
     /// Constant-velocity extrapolation of the same window, MSE over the first 5 steps: a
     /// baseline any model must beat.
@@ -307,6 +308,49 @@ pub fn measure(
         Some(&masses),
         &config,
     )?)
+}
+
+/// Predicted over true kinetic energy at the last step of a rollout (the velocity between
+/// its last two frames), minus one; NaN when the truth has no energy. `m` of [`measure`]
+/// samples the energy every `metrics_stride` steps only, so a full-length rollout's last
+/// sampled step can lie many steps before its end: this reads the end itself (no Sinkhorn,
+/// so it costs little).
+///
+/// # Errors
+/// When the arrays do not fit the box or the particle count.
+pub fn kinetic_energy_end_error(
+    pred: &[f32],
+    truth: &[f32],
+    n: usize,
+    bx: &PeriodicBox,
+    mass: f64,
+    frame_dt: f64,
+) -> Result<f64, LearnError> {
+    let frame = n * bx.dim();
+    let steps = if frame == 0 { 0 } else { pred.len() / frame };
+    if steps < 2 {
+        return Ok(f64::NAN);
+    }
+    let (start, end) = ((steps - 2) * frame, steps * frame);
+    let config = RolloutMetricsConfig {
+        frame_dt,
+        stride: 1,
+        sinkhorn: None,
+    };
+    let masses = vec![mass; n];
+    let last = rollout_metrics(
+        &pred[start..end],
+        &truth[start.min(truth.len())..end.min(truth.len())],
+        n,
+        bx,
+        None,
+        Some(&masses),
+        &config,
+    )?;
+    Ok(match (last.ekin_pred.last(), last.ekin_true.last()) {
+        (Some(&p), Some(&t)) if t > 0.0 => p / t - 1.0,
+        _ => f64::NAN,
+    })
 }
 
 /// One rolled-out trajectory, for pictures.
@@ -534,9 +578,10 @@ fn roll_one(
     let m = measure(ds, &pred, truth, n, Some(opts.metrics_stride))?;
     let base = constant_velocity(history, n, dim, steps, sim.periodic_box());
     let b = measure(ds, &base, truth, n, None)?;
-    let ekin_end_error = match (m.ekin_pred.last(), m.ekin_true.last()) {
-        (Some(&p), Some(&t)) if t > 0.0 => p / t - 1.0,
-        _ => f64::NAN,
+    let ekin_end_error = {
+        let meta = &ds.meta;
+        let mass = lagrangebench_ekin_mass(meta.dx, meta.dim);
+        kinetic_energy_end_error(&pred, truth, n, &meta.periodic_box()?, mass, meta.dt)?
     };
     let report = WindowReport {
         trajectory: w.trajectory,
@@ -701,6 +746,61 @@ mod tests {
         let one = Spread::of([2.5]);
         assert_eq!((one.mean, one.std, one.min, one.max), (2.5, 0.0, 2.5, 2.5));
         assert!(Spread::of([]).mean.is_nan());
+    }
+
+    #[test]
+    fn the_end_energy_error_is_read_at_the_last_step_whatever_the_stride() {
+        // 2 particles, 7 frames: the prediction moves at the truth's speed for 5 frames and
+        // at twice it over the last step, so the energy error is 0 at every sampled step of
+        // stride 4 (frames 0 and 4) and (2² − 1) = 3 at the end; across the periodic seam.
+        let bx = PeriodicBox::new(vec![0.0, 0.0], vec![1.0, 1.0], vec![true, true]).unwrap();
+        let (n, v) = (2, [0.03, -0.01]);
+        let frame = |x0: [f64; 2], k: f64| -> [f32; 2] {
+            let mut x = [x0[0] + v[0] * k, x0[1] + v[1] * k];
+            bx.wrap(&mut x);
+            [x[0] as f32, x[1] as f32]
+        };
+        let starts = [[0.9, 0.02], [0.3, 0.5]];
+        let (mut truth, mut pred) = (vec![], vec![]);
+        for t in 0..7 {
+            let k_pred = if t < 6 { t as f64 } else { 7.0 };
+            for x0 in starts {
+                truth.extend(frame(x0, t as f64));
+                pred.extend(frame(x0, k_pred));
+            }
+        }
+        let end = kinetic_energy_end_error(&pred, &truth, n, &bx, 0.5, 0.1).unwrap();
+        assert!((end - 3.0).abs() < 1e-3, "end error {end}");
+        let config = RolloutMetricsConfig {
+            frame_dt: 0.1,
+            stride: 4,
+            sinkhorn: None,
+        };
+        let sampled = rollout_metrics(&pred, &truth, n, &bx, None, None, &config).unwrap();
+        assert_eq!(sampled.metric_steps, vec![0, 4]);
+        let last = sampled.ekin_pred.last().unwrap() / sampled.ekin_true.last().unwrap() - 1.0;
+        assert!(
+            last.abs() < 1e-3,
+            "the last sampled step is not the end: {last}"
+        );
+        // exact rollouts: 0; no energy in the truth: NaN; one frame: NaN
+        assert!(
+            kinetic_energy_end_error(&truth, &truth, n, &bx, 0.5, 0.1)
+                .unwrap()
+                .abs()
+                < 1e-12
+        );
+        let still: Vec<f32> = truth[..4].repeat(7);
+        assert!(
+            kinetic_energy_end_error(&pred, &still, n, &bx, 0.5, 0.1)
+                .unwrap()
+                .is_nan()
+        );
+        assert!(
+            kinetic_energy_end_error(&pred[..4], &truth[..4], n, &bx, 0.5, 0.1)
+                .unwrap()
+                .is_nan()
+        );
     }
 
     #[test]
