@@ -327,7 +327,7 @@ pub fn kinetic_energy_end_error(
     frame_dt: f64,
 ) -> Result<f64, LearnError> {
     let frame = n * bx.dim();
-    let steps = if frame == 0 { 0 } else { pred.len() / frame };
+    let steps = pred.len().checked_div(frame).unwrap_or(0);
     if steps < 2 {
         return Ok(f64::NAN);
     }
