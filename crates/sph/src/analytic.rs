@@ -35,6 +35,41 @@ pub fn reverse_poiseuille_ux(y: f64, t: f64, g: f64, nu: f64, half_width: f64) -
     steady - transient
 }
 
+/// Plane Poiseuille flow between no-slip walls at `y = 0` and `y = H` started from rest by
+/// the body force `g`: `u_x(y, t)`. It is the lower half of the reverse Poiseuille flow
+/// ([`reverse_poiseuille_ux`] of half-width `H`), whose velocity vanishes at `y = 0` and
+/// `y = H` by symmetry; `y` outside `[0, H]` gives 0.
+pub fn channel_poiseuille_ux(y: f64, t: f64, g: f64, nu: f64, height: f64) -> f64 {
+    if !(0.0..=height).contains(&y) {
+        return 0.0;
+    }
+    reverse_poiseuille_ux(y, t, g, nu, height)
+}
+
+/// Plane Couette flow started from rest: the wall at `y = H` slides at `U` from `t = 0`,
+/// the wall at `y = 0` is at rest. `u_x = U y/H + sum_n 2U (-1)^n/(n pi) sin(n pi y/H)
+/// exp(-nu n^2 pi^2 t/H^2)`, summed until the terms fall below 1e-15 U (at `t = 0`, where
+/// the series converges slowly, 0 inside the gap).
+pub fn couette_ux(y: f64, t: f64, u: f64, nu: f64, height: f64) -> f64 {
+    let h = height;
+    if t <= 0.0 {
+        return if y >= h { u } else { 0.0 };
+    }
+    let mut sum = u * y / h;
+    let mut sign = -1.0;
+    for k in 1..=2_000_000u32 {
+        let n = f64::from(k);
+        let decay = (-nu * n * n * PI * PI * t / (h * h)).exp();
+        let term = 2.0 * u / (n * PI) * decay;
+        if term.abs() < 1e-15 * u.abs() {
+            break;
+        }
+        sum += sign * term * (n * PI * y / h).sin();
+        sign = -sign;
+    }
+    sum
+}
+
 /// Mean kinetic energy per unit mass of the 2D Taylor-Green vortex,
 /// `0.25 U^2 exp(2 b t)` with `b = -8 pi^2 nu` (unit box).
 pub fn taylor_green_kinetic_energy(t: f64, amplitude: f64, nu: f64) -> f64 {
@@ -95,6 +130,40 @@ mod tests {
             }
         }
         assert_eq!(reverse_poiseuille_ux(0.5, 0.0, 1.0, 0.1, 1.0), 0.0);
+    }
+
+    #[test]
+    fn couette_starts_at_rest_ends_linear_and_meets_both_walls() {
+        let (u, nu, h) = (1.0, 0.1, 1.0);
+        for t in [0.01, 0.3, 3.0] {
+            assert!(couette_ux(0.0, t, u, nu, h).abs() < 1e-12);
+            assert!((couette_ux(h, t, u, nu, h) - u).abs() < 1e-9);
+        }
+        // early: the gap's middle has not moved yet; late: the linear profile
+        assert!(couette_ux(0.5, 0.01, u, nu, h).abs() < 1e-9);
+        for y in [0.1, 0.5, 0.9] {
+            assert!((couette_ux(y, 100.0, u, nu, h) - y).abs() < 1e-12);
+        }
+        // the heat equation: du/dt = nu d2u/dy2 by finite differences
+        let (y, t, e) = (0.37, 0.4, 1e-4);
+        let dt = (couette_ux(y, t + e, u, nu, h) - couette_ux(y, t - e, u, nu, h)) / (2.0 * e);
+        let d2 = (couette_ux(y + e, t, u, nu, h) - 2.0 * couette_ux(y, t, u, nu, h)
+            + couette_ux(y - e, t, u, nu, h))
+            / (e * e);
+        assert!((dt - nu * d2).abs() < 1e-5 * dt.abs().max(1.0), "{dt} {d2}");
+    }
+
+    #[test]
+    fn the_channel_profile_is_the_lower_half_of_the_reverse_flow_and_vanishes_at_the_walls() {
+        let (g, nu, h) = (0.8, 0.1, 1.0);
+        for t in [0.1, 1.0, 50.0] {
+            assert!(channel_poiseuille_ux(0.0, t, g, nu, h).abs() < 1e-12);
+            assert!(channel_poiseuille_ux(h, t, g, nu, h).abs() < 1e-12);
+        }
+        // steady peak g H^2/(8 nu) = 1
+        assert!((channel_poiseuille_ux(0.5, 200.0, g, nu, h) - 1.0).abs() < 1e-12);
+        // early on the core accelerates freely: u = g t
+        assert!((channel_poiseuille_ux(0.5, 0.01, g, nu, h) - 0.008).abs() < 1e-9);
     }
 
     #[test]

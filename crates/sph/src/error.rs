@@ -29,6 +29,23 @@ pub enum SphError {
         /// `position` or `velocity`.
         quantity: &'static str,
     },
+    /// A fluid particle crossed a wall's surface.
+    #[error(
+        "fluid particle {particle} crossed the wall on axis {axis} (coordinate {coordinate}) \
+         at step {step} (t = {time}): the wall did not hold it; lower dt or check the scene"
+    )]
+    Escaped {
+        /// Step at which it was seen.
+        step: u64,
+        /// Simulated time at that step.
+        time: f64,
+        /// Index of the fluid particle.
+        particle: usize,
+        /// The wall's axis.
+        axis: usize,
+        /// Its coordinate along that axis.
+        coordinate: f64,
+    },
     /// The time step violates the stability bound of eq. (17) of Bohaju et al. 2023.
     #[error(
         "time step dt = {dt:e} exceeds the {limiter} bound {bound:.4e} at step {step} \

@@ -141,6 +141,29 @@ pub struct State<'a, T> {
     pub mass: &'a [T],
 }
 
+/// The wall particles of an evaluation ([`crate::walls`]): particles `first..` of the
+/// state are walls, in `T`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WallState<T> {
+    /// Index of the first wall particle; the fluid particles come before it.
+    pub first: usize,
+    /// `[n_wall * dim]` the velocity of each wall particle's wall.
+    pub velocity: Vec<T>,
+    /// `[n_wall]` whether each wall particle's wall is no-slip.
+    pub no_slip: Vec<bool>,
+}
+
+impl<T: Real> WallState<T> {
+    /// The state of `walls` placed after `first` fluid particles.
+    pub fn new(first: usize, walls: &crate::walls::WallParticles) -> Self {
+        Self {
+            first,
+            velocity: walls.velocity.iter().map(|&v| T::of(v)).collect(),
+            no_slip: walls.no_slip.clone(),
+        }
+    }
+}
+
 /// What one evaluation computes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Forces<T> {
@@ -204,9 +227,30 @@ pub fn evaluate<T: Real, R: PairRule<T>>(
     state: State<'_, T>,
     previous_density: Option<&[T]>,
 ) -> Forces<T> {
+    evaluate_with_walls(physics, rule, nl, state, previous_density, None)
+}
+
+/// [`evaluate`] with wall particles (the tail of `state`, from `walls.first`): fluid
+/// densities by summation over fluid and wall particles; each wall particle's pressure
+/// extrapolated from its fluid neighbours with the body force, its density from the
+/// inverse equation of state, and the velocity the viscous term sees
+/// `2 u_wall - (fluid average)` at a no-slip wall (no viscous term at a free-slip one;
+/// Adami, Hu & Adams 2012, [`crate::walls`]). Wall particles get zero acceleration and
+/// shift: they do not move.
+///
+/// # Panics
+/// If the arrays disagree in length (a programming error of the caller).
+pub fn evaluate_with_walls<T: Real, R: PairRule<T>>(
+    physics: &Physics,
+    rule: &R,
+    nl: &NeighborList,
+    state: State<'_, T>,
+    previous_density: Option<&[T]>,
+    walls: Option<&WallState<T>>,
+) -> Forces<T> {
     match physics.dim {
-        2 => evaluate_d::<T, R, 2>(physics, rule, nl, state, previous_density),
-        _ => evaluate_d::<T, R, 3>(physics, rule, nl, state, previous_density),
+        2 => evaluate_d::<T, R, 2>(physics, rule, nl, state, previous_density, walls),
+        _ => evaluate_d::<T, R, 3>(physics, rule, nl, state, previous_density, walls),
     }
 }
 
@@ -216,6 +260,7 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     nl: &NeighborList,
     state: State<'_, T>,
     previous_density: Option<&[T]>,
+    walls: Option<&WallState<T>>,
 ) -> Forces<T> {
     let n = state.mass.len();
     assert!(
@@ -228,15 +273,54 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         previous_density.is_none_or(|p| p.len() == n),
         "forces: eq. (11) needs the previous density of every particle"
     );
+    assert!(
+        walls.is_none_or(|w| w.first <= n
+            && w.no_slip.len() == n - w.first
+            && w.velocity.len() == (n - w.first) * D),
+        "forces: the wall state does not fit the {n} particles"
+    );
     let pairs = Pairs::<T, D>::of(physics, state.positions);
-    let density = density::<T, R, D>(rule, nl, &pairs, state.mass, previous_density);
+    let mut density = density::<T, R, D>(rule, nl, &pairs, state.mass, previous_density);
+    let eos = physics.eos;
+    let mut pressure: Vec<T> = density
+        .par_iter()
+        .map(|&r| T::of(eos.pressure(r.f64())))
+        .collect();
+    let (moving, first) = match walls {
+        Some(w) => {
+            let ghost = wall_pass::<T, R, D>(
+                physics,
+                rule,
+                nl,
+                &pairs,
+                state,
+                w,
+                &mut density,
+                &mut pressure,
+            );
+            (Some((w, ghost)), w.first)
+        }
+        None => (None, n),
+    };
     let shift = physics.transport.map(|tv| {
         // the volumes eq. (11) used, or the new ones for plain summation
         let rho = previous_density.unwrap_or(&density);
-        transport_shift::<T, R, D>(rule, nl, &pairs, state.mass, rho, -tv.tau * tv.pressure)
+        let scale = -tv.tau * tv.pressure;
+        transport_shift::<T, R, D>(rule, nl, &pairs, state.mass, rho, scale, first)
     });
-    let acceleration =
-        momentum::<T, R, D>(physics, rule, nl, &pairs, state, &density, shift.as_deref());
+    let acceleration = momentum::<T, R, D>(
+        physics,
+        rule,
+        nl,
+        &pairs,
+        state,
+        Fields {
+            rho: &density,
+            pressure: &pressure,
+            shift: shift.as_deref(),
+            walls: moving.as_ref().map(|(w, ghost)| (*w, ghost.as_slice())),
+        },
+    );
     Forces {
         density,
         acceleration,
@@ -277,8 +361,90 @@ fn density<T: Real, R: PairRule<T>, const D: usize>(
         .collect()
 }
 
+/// The wall particles' pressure, density and ghost velocity from their fluid neighbours
+/// (Adami, Hu & Adams 2012): `p_w = [sum_f p_f W_wf + sum_f rho_f g_f . x_wf W_wf] /
+/// sum_f W_wf`, `rho_w` from the inverse equation of state, and the velocity the viscous
+/// term reads, `2 u_wall - sum_f v_f W_wf / sum_f W_wf`, returned `[n_wall * D]`. A wall
+/// particle without fluid neighbours (which no fluid particle sees either) gets the
+/// reference density, its pressure and its wall's velocity.
+#[allow(clippy::too_many_arguments)]
+fn wall_pass<T: Real, R: PairRule<T>, const D: usize>(
+    physics: &Physics,
+    rule: &R,
+    nl: &NeighborList,
+    pairs: &Pairs<'_, T, D>,
+    state: State<'_, T>,
+    walls: &WallState<T>,
+    density: &mut [T],
+    pressure: &mut [T],
+) -> Vec<T> {
+    let first = walls.first;
+    let eos = physics.eos;
+    let fluid_rho = &density[..first];
+    let fluid_p = &pressure[..first];
+    let n_wall = density.len() - first;
+    // body force per fluid particle (zero without one)
+    let mut g = vec![T::zero(); first * D];
+    if physics.body_force.is_some() {
+        g.par_chunks_exact_mut(D).enumerate().for_each(|(f, out)| {
+            physics.body_force_at(&state.positions[f * D..(f + 1) * D], out);
+        });
+    }
+    let rows: Vec<(T, T, [T; D])> = (0..n_wall)
+        .into_par_iter()
+        .map(|k| {
+            let w = first + k;
+            let (mut sw, mut sp) = (T::zero(), T::zero());
+            let mut sv = [T::zero(); D];
+            for &j in nl.senders_of(w) {
+                let f = j as usize;
+                if f >= first {
+                    continue;
+                }
+                let kern = rule.kernel(w, f);
+                let (d, r2) = pairs.offset(w, f);
+                if r2 >= kern.support2 {
+                    continue;
+                }
+                let wt = kern.kernel.w(r2.sqrt());
+                let mut gd = T::zero();
+                for (kk, dk) in d.iter().enumerate() {
+                    gd = gd + g[f * D + kk] * *dk;
+                }
+                sw = sw + wt;
+                sp = sp + (fluid_p[f] + fluid_rho[f] * gd) * wt;
+                for (kk, v) in sv.iter_mut().enumerate() {
+                    *v = *v + state.velocities[f * D + kk] * wt;
+                }
+            }
+            let u = &walls.velocity[k * D..(k + 1) * D];
+            if sw > T::zero() {
+                let p = sp / sw;
+                let rho = T::of(eos.density(p.f64()));
+                let ghost = std::array::from_fn(|kk| T::of(2.0) * u[kk] - sv[kk] / sw);
+                (rho, p, ghost)
+            } else {
+                let rho = T::of(eos.rho0);
+                (
+                    rho,
+                    T::of(eos.pressure(eos.rho0)),
+                    std::array::from_fn(|kk| u[kk]),
+                )
+            }
+        })
+        .collect();
+    let mut ghost = vec![T::zero(); n_wall * D];
+    for (k, (rho, p, v)) in rows.into_iter().enumerate() {
+        density[first + k] = rho;
+        pressure[first + k] = p;
+        ghost[k * D..(k + 1) * D].copy_from_slice(&v);
+    }
+    ghost
+}
+
 /// The transport-velocity shift `tau b_i = -(tau p_b / m_i) sum_j w(V_i, V_j) dW/dr
 /// x_ij / r` with the rule's pair weight and the volumes of `rho`; `scale = -tau p_b`.
+/// Particles from `first` on (walls) get none.
 fn transport_shift<T: Real, R: PairRule<T>, const D: usize>(
     rule: &R,
     nl: &NeighborList,
@@ -286,10 +452,11 @@ fn transport_shift<T: Real, R: PairRule<T>, const D: usize>(
     mass: &[T],
     rho: &[T],
     scale: f64,
+    first: usize,
 ) -> Vec<T> {
     let scale = T::of(scale);
     let mut shift = vec![T::zero(); mass.len() * D];
-    shift
+    shift[..first * D]
         .par_chunks_exact_mut(D)
         .enumerate()
         .for_each(|(i, s)| {
@@ -316,69 +483,100 @@ fn transport_shift<T: Real, R: PairRule<T>, const D: usize>(
     shift
 }
 
+/// The per-particle fields the momentum equation reads.
+struct Fields<'a, T> {
+    /// `[n]` density (wall particles': from their extrapolated pressure).
+    rho: &'a [T],
+    /// `[n]` pressure.
+    pressure: &'a [T],
+    /// `[n * D]` transport-velocity shift, if any.
+    shift: Option<&'a [T]>,
+    /// The walls and their ghost velocities `[n_wall * D]`, if any.
+    walls: Option<(&'a WallState<T>, &'a [T])>,
+}
+
 /// Eq. (12): `a_i = 1/m_i sum_j w(V_i, V_j) dW/dr / r [-p~_ij x_ij + eta v_ij] + g_i` with
 /// `p~_ij = (rho_j p_i + rho_i p_j)/(rho_i + rho_j)`, plus `(A_i + A_j)/2 . x_ij`,
-/// `A = rho v (x) tau b`, when there is a transport velocity.
+/// `A = rho v (x) tau b`, when there is a transport velocity. A wall neighbour `j` enters
+/// with its extrapolated pressure and density and, at a no-slip wall, its ghost velocity
+/// in `v_ij` (at a free-slip wall without the viscous term); wall particles themselves
+/// get zero.
 fn momentum<T: Real, R: PairRule<T>, const D: usize>(
     physics: &Physics,
     rule: &R,
     nl: &NeighborList,
     pairs: &Pairs<'_, T, D>,
     state: State<'_, T>,
-    rho: &[T],
-    shift: Option<&[T]>,
+    fields: Fields<'_, T>,
 ) -> Vec<T> {
     let State {
         positions: pos,
         velocities: vel,
         mass,
     } = state;
-    let eos = physics.eos;
-    let pressure: Vec<T> = rho
-        .par_iter()
-        .map(|&r| T::of(eos.pressure(r.f64())))
-        .collect();
+    let Fields {
+        rho,
+        pressure,
+        shift,
+        walls,
+    } = fields;
+    let first = walls.map_or(mass.len(), |(w, _)| w.first);
     let eta = T::of(physics.viscosity);
     let half = T::HALF;
     let mut acc = vec![T::zero(); mass.len() * D];
-    acc.par_chunks_exact_mut(D).enumerate().for_each(|(i, a)| {
-        let vol_i = mass[i] / rho[i];
-        let (rho_i, p_i) = (rho[i], pressure[i]);
-        let mut f = [T::zero(); D];
-        for &j in nl.senders_of(i) {
-            let j = j as usize;
-            let k = rule.kernel(i, j);
-            let (d, r2) = pairs.offset(i, j);
-            if r2 >= k.support2 || r2 == T::zero() {
-                // outside the support, or coincident particles (dW/dr(0) = 0)
-                continue;
-            }
-            let r = r2.sqrt();
-            let (rho_j, p_j) = (rho[j], pressure[j]);
-            let p_avg = (rho_j * p_i + rho_i * p_j) / (rho_i + rho_j);
-            let coef = R::weight(vol_i, mass[j] / rho_j) * k.kernel.dw_dr(r) / r;
-            if let Some(shift) = shift {
-                let (mut sd_i, mut sd_j) = (T::zero(), T::zero());
-                for (kk, dk) in d.iter().enumerate() {
-                    sd_i = sd_i + shift[i * D + kk] * *dk;
-                    sd_j = sd_j + shift[j * D + kk] * *dk;
+    acc[..first * D]
+        .par_chunks_exact_mut(D)
+        .enumerate()
+        .for_each(|(i, a)| {
+            let vol_i = mass[i] / rho[i];
+            let (rho_i, p_i) = (rho[i], pressure[i]);
+            let mut f = [T::zero(); D];
+            for &j in nl.senders_of(i) {
+                let j = j as usize;
+                let k = rule.kernel(i, j);
+                let (d, r2) = pairs.offset(i, j);
+                if r2 >= k.support2 || r2 == T::zero() {
+                    // outside the support, or coincident particles (dW/dr(0) = 0)
+                    continue;
                 }
-                let (a_i, a_j) = (half * rho_i * sd_i, half * rho_j * sd_j);
-                for (kk, fk) in f.iter_mut().enumerate() {
-                    *fk = *fk + coef * (a_i * vel[i * D + kk] + a_j * vel[j * D + kk]);
+                let r = r2.sqrt();
+                let (rho_j, p_j) = (rho[j], pressure[j]);
+                let p_avg = (rho_j * p_i + rho_i * p_j) / (rho_i + rho_j);
+                let coef = R::weight(vol_i, mass[j] / rho_j) * k.kernel.dw_dr(r) / r;
+                if let Some(shift) = shift {
+                    let (mut sd_i, mut sd_j) = (T::zero(), T::zero());
+                    for (kk, dk) in d.iter().enumerate() {
+                        sd_i = sd_i + shift[i * D + kk] * *dk;
+                        sd_j = sd_j + shift[j * D + kk] * *dk;
+                    }
+                    let (a_i, a_j) = (half * rho_i * sd_i, half * rho_j * sd_j);
+                    for (kk, fk) in f.iter_mut().enumerate() {
+                        *fk = *fk + coef * (a_i * vel[i * D + kk] + a_j * vel[j * D + kk]);
+                    }
+                }
+                match walls {
+                    Some((w, ghost)) if j >= first => {
+                        let k = j - first;
+                        let visc = if w.no_slip[k] { eta } else { T::zero() };
+                        for (kk, fk) in f.iter_mut().enumerate() {
+                            let v_ij = vel[i * D + kk] - ghost[k * D + kk];
+                            *fk = *fk + coef * (visc * v_ij - p_avg * d[kk]);
+                        }
+                    }
+                    _ => {
+                        for (kk, fk) in f.iter_mut().enumerate() {
+                            let v_ij = vel[i * D + kk] - vel[j * D + kk];
+                            *fk = *fk + coef * (eta * v_ij - p_avg * d[kk]);
+                        }
+                    }
                 }
             }
-            for (kk, fk) in f.iter_mut().enumerate() {
-                let v_ij = vel[i * D + kk] - vel[j * D + kk];
-                *fk = *fk + coef * (eta * v_ij - p_avg * d[kk]);
+            let mut g = [T::zero(); D];
+            physics.body_force_at(&pos[i * D..(i + 1) * D], &mut g);
+            for k in 0..D {
+                a[k] = f[k] / mass[i] + g[k];
             }
-        }
-        let mut g = [T::zero(); D];
-        physics.body_force_at(&pos[i * D..(i + 1) * D], &mut g);
-        for k in 0..D {
-            a[k] = f[k] / mass[i] + g[k];
-        }
-    });
+        });
     acc
 }
 

@@ -5,7 +5,8 @@
 //! Adami-type momentum equation with inter-particle averaged pressure and viscosity
 //! (eq. 12), the Tait equation of state with background pressure (eq. 13),
 //! predictor-corrector time integration (eqs. 14-16) and the time-step bound (eq. 17);
-//! optionally the transport velocity of Adami, Hu & Adams (2013). Dual resolution follows
+//! optionally the transport velocity of Adami, Hu & Adams (2013) and solid walls by their
+//! generalised wall boundary condition (2012, [`walls`]). Dual resolution follows
 //! Hu et al. (2017): a smoothing length and mass per particle, eq. (11) density, and
 //! splitting and merging with the `mrflow-multires` kit.
 //!
@@ -75,6 +76,8 @@ pub mod start;
 pub mod state_file;
 /// Verlet neighbour list.
 pub mod verlet;
+/// Solid walls (Adami, Hu & Adams 2012): wall particles and their boundary condition.
+pub mod walls;
 
 pub use dual::DualSimulation;
 pub use error::SphError;

@@ -32,6 +32,21 @@ impl TaitEos {
         };
         self.p0 * (pow - 1.0) + self.background
     }
+
+    /// The density of pressure `p`, the inverse of [`TaitEos::pressure`]:
+    /// `rho0 [(p - chi)/p0 + 1]^(1/gamma)`, the bracket kept above `1e-3` (a tension
+    /// beyond `-p0` has no density; a wall particle extrapolated there gets `1e-3 rho0`
+    /// raised to `1/gamma`).
+    #[inline(always)]
+    pub fn density(&self, p: f64) -> f64 {
+        let base = ((p - self.background) / self.p0 + 1.0).max(1e-3);
+        let pow = if self.gamma == 1.0 {
+            base
+        } else {
+            base.powf(1.0 / self.gamma)
+        };
+        self.rho0 * pow
+    }
 }
 
 /// Resolved, per-run physical parameters shared by every engine.
@@ -51,6 +66,10 @@ pub struct Physics {
     pub body_force: Option<BodyForce>,
     /// The box `[0, L)` and its periodic axes.
     pub geometry: PeriodicBox,
+    /// The span of the neighbour search: [`Physics::geometry`] extended behind each wall
+    /// by the wall thickness ([`crate::walls::extended_bounds`]); the same box without
+    /// walls.
+    pub search_box: PeriodicBox,
     /// The transport-velocity shift, if the scene asks for it.
     pub transport: Option<Transport>,
 }
@@ -85,6 +104,12 @@ impl Physics {
             sound_speed: f.sound_speed,
             body_force: scene.body_force.clone(),
             geometry: scene.geometry()?,
+            search_box: if scene.walls.is_empty() {
+                scene.geometry()?
+            } else {
+                let (lo, hi) = crate::walls::extended_bounds(scene);
+                PeriodicBox::new(lo, hi, scene.periodic.clone())?
+            },
             transport: scene.transport_velocity.as_ref().map(|tv| Transport {
                 pressure: tv
                     .background_pressure
@@ -199,6 +224,7 @@ mod tests {
                 background_pressure: 5.0,
             },
             body_force: Some(BodyForce::ReversePoiseuille { magnitude: 1.0 }),
+            walls: Vec::new(),
             initial_velocity: None,
             multi_resolution: None,
             transport_velocity: None,
@@ -223,6 +249,9 @@ mod tests {
         assert_eq!(p.eos.p0, 100.0);
         assert_eq!(p.eos.pressure(1.0), 5.0);
         assert!((p.eos.pressure(1.01) - 6.0).abs() < 1e-12);
+        for rho in [0.9, 1.0, 1.013] {
+            assert!((p.eos.density(p.eos.pressure(rho)) - rho).abs() < 1e-12);
+        }
         // gamma = 7: p0 = rho0 c0^2/7, and the sound speed at rho0 is c0
         let mut s = rpf();
         s.fluid.gamma = 7.0;
@@ -230,6 +259,9 @@ mod tests {
         let eps = 1e-7;
         let c2 = (p.eos.pressure(1.0 + eps) - p.eos.pressure(1.0 - eps)) / (2.0 * eps);
         assert!((c2 - 100.0).abs() < 1e-5, "{c2}");
+        for rho in [0.9, 1.0, 1.013] {
+            assert!((p.eos.density(p.eos.pressure(rho)) - rho).abs() < 1e-12);
+        }
     }
 
     #[test]

@@ -24,7 +24,8 @@ pub struct Scene {
     /// spatial dimension (2 or 3).
     #[serde(rename = "box")]
     pub box_size: Vec<f64>,
-    /// Which axes are periodic, one flag per axis. Non-periodic axes are open (no walls).
+    /// Which axes are periodic, one flag per axis. A non-periodic axis is open unless
+    /// `walls` closes a side of it.
     pub periodic: Vec<bool>,
     /// Initial particle spacing `dx` (length units); particles start on a square lattice.
     pub dx: f64,
@@ -37,6 +38,9 @@ pub struct Scene {
     /// Body force per unit mass (see [`BodyForce`]); absent when none acts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub body_force: Option<BodyForce>,
+    /// Solid walls (see [`Wall`] and [`crate::walls`]); empty when the scene has none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub walls: Vec<Wall>,
     /// Initial velocity field; absent means the fluid starts at rest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_velocity: Option<InitialVelocity>,
@@ -80,6 +84,67 @@ pub struct Scene {
     #[serde(default = "default_skin")]
     pub neighbor_skin: f64,
 }
+
+/// A solid wall, modelled by wall particles (Adami, Hu & Adams 2012; [`crate::walls`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Wall {
+    /// One side of the box: the face `x_axis = 0` (`low`) or `x_axis = L_axis` (`high`) of
+    /// a non-periodic axis; the wall particles fill the slab behind it.
+    Side {
+        /// The axis the wall is normal to.
+        axis: usize,
+        /// Which face.
+        side: Side,
+        /// The boundary condition (default `no_slip`).
+        #[serde(default)]
+        slip: Slip,
+        /// The wall's velocity (a lid), tangential to it (default: at rest).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        velocity: Option<Vec<f64>>,
+    },
+}
+
+impl Wall {
+    /// The boundary condition.
+    pub fn slip(&self) -> Slip {
+        match self {
+            Wall::Side { slip, .. } => *slip,
+        }
+    }
+
+    /// The wall's velocity, `dim` components (zeros at rest).
+    pub fn velocity(&self, dim: usize) -> Vec<f64> {
+        match self {
+            Wall::Side { velocity, .. } => velocity.clone().unwrap_or_else(|| vec![0.0; dim]),
+        }
+    }
+}
+
+/// A face of the box along one axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Side {
+    /// `x_axis = 0`.
+    Low,
+    /// `x_axis = L_axis`.
+    High,
+}
+
+/// A wall's boundary condition.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Slip {
+    /// The fluid's velocity at the wall is the wall's (viscous stress from the wall).
+    #[default]
+    NoSlip,
+    /// No viscous stress from the wall: it pushes the fluid by its pressure only.
+    FreeSlip,
+}
+
+/// The weakly compressible model holds while the flow's Mach number stays below about 0.1:
+/// a wall may move at most this fraction of the sound speed.
+pub const MAX_WALL_MACH: f64 = 0.1;
 
 fn default_h_factor() -> f64 {
     1.0
@@ -497,6 +562,97 @@ impl Scene {
         Ok(())
     }
 
+    /// The walls: each on a side of a non-periodic axis, no side twice, tangential wall
+    /// velocities below [`MAX_WALL_MACH`] of the sound speed, and the solver features that
+    /// model walls (the fused engine, one resolution, a lattice or file start).
+    fn validate_walls(&self) -> Result<(), Invalid> {
+        let dim = self.dim();
+        for (k, w) in self.walls.iter().enumerate() {
+            let key = |f: &str| format!("walls[{k}].{f}");
+            let Wall::Side {
+                axis,
+                side,
+                velocity,
+                ..
+            } = w;
+            Invalid::check(
+                *axis < dim,
+                key("axis"),
+                axis,
+                format!("the box has {dim} axes (0 to {})", dim - 1),
+            )?;
+            Invalid::check(
+                !self.periodic[*axis],
+                key("axis"),
+                axis,
+                format!("axis {axis} is periodic: a wall needs periodic[{axis}] = false"),
+            )?;
+            Invalid::check(
+                !self.walls[..k].iter().any(|o| {
+                    let Wall::Side {
+                        axis: a, side: s, ..
+                    } = o;
+                    a == axis && s == side
+                }),
+                key("side"),
+                format!("{side:?}").to_lowercase(),
+                format!("axis {axis} has a wall on that side already"),
+            )?;
+            if let Some(v) = velocity {
+                Invalid::check(
+                    v.len() == dim && v.iter().all(|c| c.is_finite()),
+                    key("velocity"),
+                    format!("{v:?}"),
+                    format!("needs {dim} finite components"),
+                )?;
+                Invalid::check(
+                    v[*axis] == 0.0,
+                    key("velocity"),
+                    format!("{v:?}"),
+                    format!(
+                        "a wall moves along itself: its component {axis}, normal to it, \
+                         must be 0"
+                    ),
+                )?;
+                let speed = v.iter().map(|c| c * c).sum::<f64>().sqrt();
+                Invalid::check(
+                    speed <= MAX_WALL_MACH * self.fluid.sound_speed,
+                    key("velocity"),
+                    format!("{v:?}"),
+                    format!(
+                        "the wall's speed {speed} exceeds {MAX_WALL_MACH} of \
+                         fluid.sound_speed = {}: the weakly compressible model needs \
+                         sound_speed >= {}",
+                        self.fluid.sound_speed,
+                        speed / MAX_WALL_MACH
+                    ),
+                )?;
+            }
+        }
+        if self.walls.is_empty() {
+            return Ok(());
+        }
+        Invalid::check(
+            self.engine == EngineKind::Fused,
+            "engine",
+            "tensor",
+            "walls are modelled by the fused engine only (for now): engine=fused",
+        )?;
+        Invalid::check(
+            self.multi_resolution.is_none(),
+            "walls",
+            format!("{} walls", self.walls.len()),
+            "dual-resolution scenes have no walls (for now)",
+        )?;
+        Invalid::check(
+            !matches!(self.start, Some(Start::Relaxed { .. })),
+            "start.kind",
+            "relaxed",
+            "a relaxed start does not keep particles out of the walls (for now): start on \
+             the lattice or from a file",
+        )
+    }
+
     /// Duration, time step and output stride.
     fn validate_time(&self) -> Result<(), Invalid> {
         Invalid::positive("t_end", self.t_end)?;
@@ -527,6 +683,7 @@ impl Validate for Scene {
         self.validate_box()?;
         self.validate_physics()?;
         self.validate_time()?;
+        self.validate_walls()?;
         if let Some(mr) = &self.multi_resolution {
             for (k, &l) in self.box_size.iter().enumerate() {
                 let cells = l / (2.0 * self.dx);

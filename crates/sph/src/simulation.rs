@@ -13,6 +13,7 @@ use crate::physics::Physics;
 use crate::scene::{EngineKind, Precision, Scene, Start, TransportVelocity};
 use crate::solver::{self, Counters, FINE, Frame, Snapshot, Solver, first_non_finite};
 use crate::verlet::VerletList;
+use crate::walls::{WallParticles, first_escaped};
 
 /// Fraction of the intended displacement (summed since the start) that may be lost to
 /// rounding before the run is stopped as frozen. A healthy f32 run loses well under 1e-3
@@ -107,8 +108,12 @@ pub struct Simulation {
     pub time: f64,
     /// Statistics of the last step (or of an evaluation of the initial state).
     pub last: StepStats,
+    /// Positions of every particle, the wall particles after the fluid's.
     positions: Vec<f64>,
+    /// Masses of the fluid particles.
     mass: Vec<f64>,
+    /// The largest wall speed (0 without walls), a floor of the speed eq. (17) sees.
+    wall_speed: f64,
     lost_total: f64,
     intended_total: f64,
 }
@@ -163,19 +168,44 @@ impl Simulation {
                 quantity,
             });
         }
+        if let Some((particle, axis, coordinate)) = first_escaped(scene, &particles.positions) {
+            return Err(SphError::Escaped {
+                step,
+                time,
+                particle,
+                axis,
+                coordinate,
+            });
+        }
         let physics = Physics::from_scene(scene)?;
         let h = physics.kernel.h;
         let skin = scene.neighbor_skin * h;
-        let neighbors =
-            VerletList::new(&particles.positions, physics.geometry.clone(), skin, || {
-                uniform_list(&particles.positions, &physics, skin)
-            })?;
+        // the wall particles, at rest, after the fluid's
+        let walls = WallParticles::of(scene);
+        let mut all = particles.clone();
+        all.positions.extend_from_slice(&walls.positions);
+        all.velocities.resize(all.positions.len(), 0.0);
+        all.mass.resize(n + walls.len(), walls.mass);
+        let neighbors = VerletList::new(&all.positions, physics.search_box.clone(), skin, || {
+            uniform_list(&all.positions, &physics, skin)
+        })?;
+        let has_walls = !walls.is_empty();
         let mut engine: Box<dyn Engine> = match (scene.engine, scene.precision) {
-            (EngineKind::Fused, Precision::F64) => {
-                Box::new(FusedEngine::<f64>::new(physics.clone(), &particles))
-            }
-            (EngineKind::Fused, Precision::F32) => {
-                Box::new(FusedEngine::<f32>::new(physics.clone(), &particles))
+            (EngineKind::Fused, Precision::F64) => Box::new(FusedEngine::<f64>::with_walls(
+                physics.clone(),
+                &all,
+                has_walls.then(|| crate::forces::WallState::new(n, &walls)),
+            )),
+            (EngineKind::Fused, Precision::F32) => Box::new(FusedEngine::<f32>::with_walls(
+                physics.clone(),
+                &all,
+                has_walls.then(|| crate::forces::WallState::new(n, &walls)),
+            )),
+            (EngineKind::Tensor, _) if has_walls => {
+                return Err(SphError::Resolution {
+                    scene: scene.name.clone(),
+                    reason: "the tensor engine does not model walls (for now): engine=fused",
+                });
             }
             (EngineKind::Tensor, p) => {
                 Box::new(TensorEngine::new(physics.clone(), &particles, device, p)?)
@@ -183,8 +213,9 @@ impl Simulation {
         };
         let eval = engine.evaluate(&neighbors.list, neighbors.generation)?;
         let norm = |v: &[f64]| max_norm(v, dim);
+        let wall_speed = walls.max_speed();
         let last = StepStats {
-            max_speed: norm(&particles.velocities),
+            max_speed: norm(&particles.velocities).max(wall_speed),
             max_accel: norm(&eval.acceleration),
             max_shift: norm(&eval.shift),
             lost_displacement: 0.0,
@@ -198,8 +229,9 @@ impl Simulation {
             step,
             time,
             last,
-            positions: particles.positions,
+            positions: all.positions,
             mass: particles.mass,
+            wall_speed,
             lost_total: 0.0,
             intended_total: 0.0,
         })
@@ -261,14 +293,25 @@ impl Simulation {
         self.neighbors.update(positions, margin, false, || {
             uniform_list(positions, physics, skin)
         })?;
-        let stats = self
+        let mut stats = self
             .engine
             .step(dt, &self.neighbors.list, self.neighbors.generation)?;
+        stats.max_speed = stats.max_speed.max(self.wall_speed);
         self.step += 1;
         self.time = solver::next_time(&self.scene, self.step, self.time, dt);
         let positions = self.engine.positions()?;
         if let Some((i, quantity)) = first_non_finite(&positions, &[], self.physics.dim) {
             return Err(self.non_finite(i, quantity));
+        }
+        let fluid = &positions[..self.mass.len() * self.physics.dim];
+        if let Some((particle, axis, coordinate)) = first_escaped(&self.scene, fluid) {
+            return Err(SphError::Escaped {
+                step: self.step,
+                time: self.time,
+                particle,
+                axis,
+                coordinate,
+            });
         }
         if !stats.max_speed.is_finite() {
             let v = self.engine.velocities()?;
@@ -278,7 +321,7 @@ impl Simulation {
         self.positions = positions;
         self.lost_total += stats.lost_displacement;
         self.intended_total += stats.intended_displacement;
-        let coords = self.positions.len().max(1) as f64;
+        let coords = (self.mass.len() * self.physics.dim).max(1) as f64;
         let eps = match self.scene.precision {
             Precision::F32 => f32::EPSILON as f64,
             Precision::F64 => f64::EPSILON,
@@ -316,20 +359,29 @@ impl Simulation {
         }
     }
 
-    /// The current state, on the host.
+    /// The current state of the fluid particles (without the wall particles), on the host.
     pub fn particles(&self) -> Result<Particles, SphError> {
+        let values = self.mass.len() * self.physics.dim;
+        let mut velocities = self.engine.velocities()?;
+        velocities.truncate(values);
         Ok(Particles {
             dim: self.physics.dim,
-            positions: self.positions.clone(),
-            velocities: self.engine.velocities()?,
+            positions: self.positions[..values].to_vec(),
+            velocities,
             mass: self.mass.clone(),
         })
     }
 
-    /// Density and acceleration at the current state.
+    /// Density and acceleration of the fluid particles at the current state.
     pub fn evaluate(&mut self) -> Result<crate::engine::Evaluation, SphError> {
-        self.engine
-            .evaluate(&self.neighbors.list, self.neighbors.generation)
+        let mut e = self
+            .engine
+            .evaluate(&self.neighbors.list, self.neighbors.generation)?;
+        let (n, dim) = (self.mass.len(), self.physics.dim);
+        e.density.truncate(n);
+        e.acceleration.truncate(n * dim);
+        e.shift.truncate(n * dim);
+        Ok(e)
     }
 
     /// Number of neighbour-list rebuilds so far, and the current number of listed pairs.
@@ -352,7 +404,7 @@ fn uniform_list(
     Ok(search(
         positions,
         Radius::Uniform(SUPPORT * physics.kernel.h + skin),
-        &physics.geometry,
+        &physics.search_box,
         SearchMethod::CellList,
         false,
     )?)

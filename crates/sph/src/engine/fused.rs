@@ -6,7 +6,7 @@ use mrflow_graphs::{NeighborList, Real};
 
 use super::{Engine, Evaluation, StepStats};
 use crate::SphError;
-use crate::forces::{self, State, Uniform, max_norm};
+use crate::forces::{self, State, Uniform, WallState, max_norm};
 use crate::integrator::{Rates, Step, predictor_corrector};
 use crate::particles::Particles;
 use crate::physics::Physics;
@@ -18,11 +18,23 @@ pub struct FusedEngine<T: Real> {
     pos: Vec<T>,
     vel: Vec<T>,
     mass: Vec<T>,
+    walls: Option<WallState<T>>,
 }
 
 impl<T: Real> FusedEngine<T> {
     /// An engine holding `particles` (converted to `T`).
     pub fn new(physics: Physics, particles: &Particles) -> Self {
+        Self::with_walls(physics, particles, None)
+    }
+
+    /// An engine holding `particles`, the last of which are the wall particles `walls`
+    /// describes (at rest in the state: they never move, and their wall's velocity enters
+    /// the boundary condition only).
+    pub fn with_walls(
+        physics: Physics,
+        particles: &Particles,
+        walls: Option<WallState<T>>,
+    ) -> Self {
         let conv = |v: &[f64]| v.iter().map(|&x| T::of(x)).collect::<Vec<T>>();
         Self {
             rule: Uniform::new(physics.kernel),
@@ -30,6 +42,7 @@ impl<T: Real> FusedEngine<T> {
             vel: conv(&particles.velocities),
             mass: conv(&particles.mass),
             physics,
+            walls,
         }
     }
 
@@ -39,7 +52,14 @@ impl<T: Real> FusedEngine<T> {
             velocities: vel,
             mass: &self.mass,
         };
-        forces::evaluate(&self.physics, &self.rule, nl, state, None)
+        forces::evaluate_with_walls(
+            &self.physics,
+            &self.rule,
+            nl,
+            state,
+            None,
+            self.walls.as_ref(),
+        )
     }
 }
 

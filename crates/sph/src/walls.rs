@@ -1,0 +1,532 @@
+//! Solid walls by the generalised wall boundary condition of Adami, Hu & Adams (2012, JCP
+//! 231:7057): layers of wall particles on the fluid's lattice behind each wall, as many as
+//! fill the kernel support, whose pressure is extrapolated from the fluid (with the body
+//! force) and whose velocity is set so that the no-slip condition holds at the wall
+//! surface; a free-slip wall exerts pressure only.
+//!
+//! The fluid fills `[0, L_k)` on every axis as before; a wall on the low (high) side of a
+//! non-periodic axis `k` is the slab `[-t, 0)` (`[L_k, L_k + t)`) of thickness `t = n dx`,
+//! `n = ceil(3h / dx)` layers, filled with particles at the lattice's cell centres, corners
+//! where two walls meet included. The wall surface is the box face, half a spacing from the
+//! first fluid and the first wall particles. Wall particles never move: a wall's velocity
+//! (a lid) is tangential, so the wall slides along itself and only the boundary condition
+//! sees it.
+//!
+//! The force loop ([`crate::forces::evaluate`] with a [`WallState`]) evaluates, for each
+//! wall particle `w` from its fluid neighbours `f`,
+//! `p_w = [sum_f p_f W_wf + sum_f rho_f (g_f - a_w) . (x_w - x_f) W_wf] / sum_f W_wf`
+//! (`a_w = 0`: walls are at rest or slide at constant speed), its density from the
+//! inverse equation of state, and the velocity the fluid's viscous term sees,
+//! `v_w = 2 u_wall - sum_f v_f W_wf / sum_f W_wf`. Fluid densities (summation) include the
+//! wall particles, so a particle at the wall has full support.
+
+use crate::kernel::quintic::SUPPORT;
+use crate::scene::{Scene, Side, Slip, Wall};
+
+/// Wall particles behind a scene's walls (the tail of the solver's particle arrays).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WallParticles {
+    /// Spatial dimension.
+    pub dim: usize,
+    /// `[n * dim]` positions, outside the fluid's box `[0, L)` on a walled side.
+    pub positions: Vec<f64>,
+    /// `[n * dim]` the velocity of the wall each particle belongs to (what the boundary
+    /// condition imposes; the particles themselves stay where they are).
+    pub velocity: Vec<f64>,
+    /// `[n]` whether the particle's wall is no-slip.
+    pub no_slip: Vec<bool>,
+    /// `[n]` the index in `scene.walls` of the particle's wall.
+    pub wall: Vec<usize>,
+    /// The mass of every wall particle, `rho0 dx^dim` as the fluid's.
+    pub mass: f64,
+}
+
+impl WallParticles {
+    /// Number of wall particles.
+    pub fn len(&self) -> usize {
+        self.no_slip.len()
+    }
+
+    /// True when the scene has no walls.
+    pub fn is_empty(&self) -> bool {
+        self.no_slip.is_empty()
+    }
+
+    /// The largest wall speed (0 without walls), for the time-step bound.
+    pub fn max_speed(&self) -> f64 {
+        crate::forces::max_norm(&self.velocity, self.dim)
+    }
+
+    /// The wall particles of `scene` (none when it has no walls): every site of the
+    /// lattice extended by [`layers`] cells behind each wall that lies outside the fluid's
+    /// box. A site behind two walls (a corner) belongs to the one listed first.
+    pub fn of(scene: &Scene) -> Self {
+        let dim = scene.dim();
+        let dx = scene.dx;
+        let counts = scene.lattice_counts();
+        let n = layers(scene) as i64;
+        let (lo, hi) = index_range(scene, n);
+        let mut out = Self {
+            dim,
+            positions: Vec::new(),
+            velocity: Vec::new(),
+            no_slip: Vec::new(),
+            wall: Vec::new(),
+            mass: scene.fluid.density * dx.powi(dim as i32),
+        };
+        if scene.walls.is_empty() {
+            return out;
+        }
+        let mut index = lo.clone();
+        loop {
+            let outside = |w: &Wall| match w {
+                Wall::Side { axis, side, .. } => match side {
+                    Side::Low => index[*axis] < 0,
+                    Side::High => index[*axis] >= counts[*axis] as i64,
+                },
+            };
+            if let Some((k, wall)) = scene.walls.iter().enumerate().find(|(_, w)| outside(w)) {
+                out.positions
+                    .extend(index.iter().map(|&i| (i as f64 + 0.5) * dx));
+                let v = wall.velocity(dim);
+                out.velocity.extend_from_slice(&v);
+                out.no_slip.push(wall.slip() == Slip::NoSlip);
+                out.wall.push(k);
+            }
+            // odometer over the extended lattice, last axis fastest
+            let mut k = dim;
+            loop {
+                if k == 0 {
+                    return out;
+                }
+                k -= 1;
+                index[k] += 1;
+                if index[k] < hi[k] {
+                    break;
+                }
+                index[k] = lo[k];
+            }
+        }
+    }
+}
+
+/// Wall layers behind each wall: `ceil(3h / dx)`, so that a fluid particle at the wall
+/// sees a full kernel support (3 for `h = dx`).
+pub fn layers(scene: &Scene) -> usize {
+    // the small tolerance keeps 3h = 3 dx at three layers despite rounding
+    ((SUPPORT * scene.h() / scene.dx) - 1e-9).ceil().max(1.0) as usize
+}
+
+/// Lattice index range `[lo, hi)` per axis of the fluid box extended by `n` cells behind
+/// each wall.
+fn index_range(scene: &Scene, n: i64) -> (Vec<i64>, Vec<i64>) {
+    let counts = scene.lattice_counts();
+    let mut lo = vec![0i64; scene.dim()];
+    let mut hi: Vec<i64> = counts.iter().map(|&c| c as i64).collect();
+    for w in &scene.walls {
+        let Wall::Side { axis, side, .. } = w;
+        match side {
+            Side::Low => lo[*axis] = -n,
+            Side::High => hi[*axis] = counts[*axis] as i64 + n,
+        }
+    }
+    (lo, hi)
+}
+
+/// The box the solver's neighbour search spans: the fluid's `[0, L)` extended by the
+/// wall thickness behind each wall.
+pub fn extended_bounds(scene: &Scene) -> (Vec<f64>, Vec<f64>) {
+    let (lo, hi) = index_range(scene, layers(scene) as i64);
+    let to = |v: Vec<i64>| v.into_iter().map(|i| i as f64 * scene.dx).collect();
+    (to(lo), to(hi))
+}
+
+/// The first fluid particle (of `positions`, `[n * dim]`) that lies behind a wall of
+/// `scene`, past the wall surface: its index, the axis and the coordinate.
+pub fn first_escaped(scene: &Scene, positions: &[f64]) -> Option<(usize, usize, f64)> {
+    let dim = scene.dim();
+    for (i, x) in positions.chunks_exact(dim).enumerate() {
+        for w in &scene.walls {
+            let Wall::Side { axis, side, .. } = w;
+            let c = x[*axis];
+            let behind = match side {
+                Side::Low => c < 0.0,
+                Side::High => c > scene.box_size[*axis],
+            };
+            if behind {
+                return Some((i, *axis, c));
+            }
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    fn channel(extra: &str) -> Scene {
+        Scene::from_yaml(
+            &channel_text(extra),
+            std::path::Path::new("channel.yaml"),
+            &[],
+        )
+        .unwrap()
+    }
+
+    fn channel_text(extra: &str) -> String {
+        format!(
+            r#"
+name: channel
+box: [0.5, 1.0]
+periodic: [true, false]
+dx: 0.05
+fluid: {{density: 1.0, viscosity: 0.1, sound_speed: 10.0}}
+walls:
+  - {{kind: side, axis: 1, side: low}}
+  - {{kind: side, axis: 1, side: high, velocity: [1.0, 0.0]}}
+t_end: 1.0
+output: {{every: 10}}
+{extra}"#
+        )
+    }
+
+    #[test]
+    fn a_channel_has_three_layers_on_each_wall_outside_the_fluid() {
+        let s = channel("");
+        assert_eq!(layers(&s), 3);
+        let w = WallParticles::of(&s);
+        assert_eq!(w.len(), 2 * 3 * 10);
+        assert!((w.mass - 0.0025).abs() < 1e-15);
+        let (mut low, mut high) = (0, 0);
+        for (i, x) in w.positions.chunks_exact(2).enumerate() {
+            assert!(x[0] > 0.0 && x[0] < 0.5, "{x:?}");
+            // on the lattice: y = (j + 1/2) dx, behind a face
+            let j = x[1] / 0.05 - 0.5;
+            assert!((j - j.round()).abs() < 1e-9, "{x:?}");
+            if x[1] < 0.0 {
+                low += 1;
+                assert!(x[1] > -0.15 && w.wall[i] == 0 && w.velocity[2 * i] == 0.0);
+            } else {
+                high += 1;
+                assert!(x[1] > 1.0 && x[1] < 1.15 && w.wall[i] == 1);
+                assert_eq!(&w.velocity[2 * i..2 * i + 2], &[1.0, 0.0]);
+            }
+            assert!(w.no_slip[i]);
+        }
+        assert_eq!((low, high), (30, 30));
+        assert!((w.max_speed() - 1.0).abs() < 1e-15);
+        let (lo, hi) = extended_bounds(&s);
+        assert_eq!(lo, vec![0.0, -3.0 * 0.05]);
+        assert!((hi[0] - 0.5).abs() < 1e-12 && (hi[1] - 1.15).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_closed_box_fills_its_corners_and_gives_them_to_the_first_wall() {
+        let s = Scene::from_yaml(
+            r#"
+name: cavity
+box: [0.5, 0.5]
+periodic: [false, false]
+dx: 0.05
+fluid: {density: 1.0, viscosity: 0.01, sound_speed: 10.0}
+walls:
+  - {kind: side, axis: 1, side: high, velocity: [1.0, 0.0]}
+  - {kind: side, axis: 0, side: low}
+  - {kind: side, axis: 0, side: high}
+  - {kind: side, axis: 1, side: low}
+t_end: 1.0
+output: {every: 10}
+"#,
+            std::path::Path::new("cavity.yaml"),
+            &[],
+        )
+        .unwrap();
+        let w = WallParticles::of(&s);
+        // the 16 x 16 extended lattice less the 10 x 10 fluid
+        assert_eq!(w.len(), 16 * 16 - 10 * 10);
+        let lid = w.wall.iter().filter(|&&k| k == 0).count();
+        // the lid spans the top three rows, corners included
+        assert_eq!(lid, 3 * 16);
+        for (i, x) in w.positions.chunks_exact(2).enumerate() {
+            let inside = |c: f64| (0.0..0.5).contains(&c);
+            assert!(!(inside(x[0]) && inside(x[1])), "{x:?} is in the fluid");
+            assert_eq!(w.wall[i] == 0, x[1] > 0.5, "{x:?}");
+        }
+    }
+
+    #[test]
+    fn bad_walls_are_refused_naming_the_key() {
+        let text = channel_text("");
+        for (ov, key, words) in [
+            ("periodic=[true, true]", "walls[0].axis", "periodic"),
+            (
+                "walls=[{kind: side, axis: 2, side: low}]",
+                "walls[0].axis",
+                "axes",
+            ),
+            (
+                "walls=[{kind: side, axis: 1, side: low}, {kind: side, axis: 1, side: low}]",
+                "walls[1].side",
+                "already",
+            ),
+            (
+                "walls=[{kind: side, axis: 1, side: low, velocity: [0.0, 1.0]}]",
+                "walls[0].velocity",
+                "normal",
+            ),
+            (
+                "walls=[{kind: side, axis: 1, side: high, velocity: [1.5, 0.0]}]",
+                "walls[0].velocity",
+                "sound_speed >= 15",
+            ),
+            (
+                "walls=[{kind: side, axis: 1, side: low, velocity: [1.0]}]",
+                "walls[0].velocity",
+                "components",
+            ),
+            ("engine=tensor", "engine", "fused"),
+            ("start={kind: relaxed}", "start.kind", "lattice"),
+        ] {
+            let e = Scene::from_yaml(&text, std::path::Path::new("c.yaml"), &[ov.to_string()])
+                .unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                matches!(&e, crate::SphError::Config(mrflow_io::ConfigError::Value { key: k, .. }) if k == key),
+                "{ov}: {msg}"
+            );
+            assert!(msg.contains(words) && msg.contains("c.yaml"), "{ov}: {msg}");
+        }
+    }
+
+    #[test]
+    fn a_particle_past_a_wall_surface_is_found() {
+        let s = channel("");
+        let mut x = vec![0.1, 0.5, 0.2, 0.01, 0.3, 0.99];
+        assert_eq!(first_escaped(&s, &x), None);
+        x[3] = -1e-6;
+        assert_eq!(first_escaped(&s, &x), Some((1, 1, -1e-6)));
+        x[3] = 0.5;
+        x[5] = 1.0 + 1e-6;
+        assert_eq!(first_escaped(&s, &x), Some((2, 1, 1.0 + 1e-6)));
+    }
+}
+
+#[cfg(test)]
+mod flows {
+    //! The boundary condition against analytic flows between plates.
+    use super::*;
+    use crate::analytic::{channel_poiseuille_ux, couette_ux};
+    use crate::{Simulation, SphError};
+
+    fn scene(text: &str, overrides: &[&str]) -> Scene {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        Scene::from_yaml(text, std::path::Path::new("walls.yaml"), &o)
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    const CHANNEL: &str = r#"
+name: channel
+box: [0.4, 1.0]
+periodic: [true, false]
+dx: 0.05
+fluid: {density: 1.0, viscosity: 0.1, sound_speed: 10.0}
+body_force: {kind: constant, acceleration: [0.8, 0.0]}
+walls:
+  - {kind: side, axis: 1, side: low}
+  - {kind: side, axis: 1, side: high}
+t_end: 1.0
+output: {every: 100}
+"#;
+
+    fn run(scene: &Scene) -> Simulation {
+        let mut sim = Simulation::new(scene, &burn::tensor::Device::default()).unwrap();
+        while !sim.finished() {
+            sim.advance().unwrap();
+        }
+        sim
+    }
+
+    /// The RMS and largest difference of the particles' `u_x` from `exact(y)` over the
+    /// largest `|exact|`, and the largest `|u_y|` over the same.
+    fn profile_error(sim: &Simulation, exact: impl Fn(f64) -> f64) -> (f64, f64, f64) {
+        let p = sim.particles().unwrap();
+        let d = p.dim;
+        let (mut se, mut max, mut peak, mut cross) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for (x, v) in p
+            .positions
+            .chunks_exact(d)
+            .zip(p.velocities.chunks_exact(d))
+        {
+            let u = exact(x[1]);
+            se += (v[0] - u).powi(2);
+            max = max.max((v[0] - u).abs());
+            peak = peak.max(u.abs());
+            cross = cross.max(v[1].abs());
+        }
+        let rms = (se / p.len() as f64).sqrt();
+        (rms / peak, max / peak, cross / peak)
+    }
+
+    #[test]
+    fn a_fluid_at_rest_between_walls_feels_no_force() {
+        let mut s = scene(CHANNEL, &[]);
+        s.body_force = None;
+        let mut sim = Simulation::new(&s, &burn::tensor::Device::default()).unwrap();
+        let e = sim.evaluate().unwrap();
+        // the walls complete every support: the lattice's density everywhere, no force
+        let rho0 = e.density[0];
+        for (i, r) in e.density.iter().enumerate() {
+            assert!((r - rho0).abs() < 1e-12, "particle {i}: {r} against {rho0}");
+        }
+        let a = e.acceleration.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        assert!(a < 1e-10, "{a}");
+    }
+
+    #[test]
+    fn poiseuille_flow_between_no_slip_walls_follows_the_series() {
+        let s = scene(CHANNEL, &[]);
+        let sim = run(&s);
+        let (rms, max, cross) =
+            profile_error(&sim, |y| channel_poiseuille_ux(y, sim.time, 0.8, 0.1, 1.0));
+        eprintln!(
+            "poiseuille 2D dx 0.05 t {}: rms {rms:.2e} max {max:.2e} cross {cross:.2e}",
+            sim.time
+        );
+        assert!(
+            rms < 0.006 && max < 0.012 && cross < 1e-3,
+            "{rms} {max} {cross}"
+        );
+    }
+
+    #[test]
+    fn poiseuille_flow_in_3d_follows_the_series() {
+        let s = scene(
+            CHANNEL,
+            &[
+                "box=[0.7, 1.0, 0.7]",
+                "periodic=[true, false, true]",
+                "dx=0.1",
+                "body_force.acceleration=[0.8, 0.0, 0.0]",
+            ],
+        );
+        let sim = run(&s);
+        let (rms, max, cross) =
+            profile_error(&sim, |y| channel_poiseuille_ux(y, sim.time, 0.8, 0.1, 1.0));
+        eprintln!(
+            "poiseuille 3D dx 0.1 t {}: rms {rms:.2e} max {max:.2e} cross {cross:.2e}",
+            sim.time
+        );
+        assert!(
+            rms < 0.02 && max < 0.04 && cross < 1e-3,
+            "{rms} {max} {cross}"
+        );
+    }
+
+    #[test]
+    fn couette_flow_under_a_sliding_lid_follows_the_series() {
+        let mut s = scene(CHANNEL, &[]);
+        s.body_force = None;
+        let Wall::Side { velocity, .. } = &mut s.walls[1];
+        *velocity = Some(vec![1.0, 0.0]);
+        let sim = run(&s);
+        let (rms, max, cross) = profile_error(&sim, |y| couette_ux(y, sim.time, 1.0, 0.1, 1.0));
+        eprintln!(
+            "couette dx 0.05 t {}: rms {rms:.2e} max {max:.2e} cross {cross:.2e}",
+            sim.time
+        );
+        assert!(
+            rms < 0.003 && max < 0.005 && cross < 1e-3,
+            "{rms} {max} {cross}"
+        );
+    }
+
+    #[test]
+    fn between_free_slip_walls_the_body_force_accelerates_the_fluid_uniformly() {
+        let mut s = scene(CHANNEL, &["t_end=0.5"]);
+        for w in &mut s.walls {
+            let Wall::Side { slip, .. } = w;
+            *slip = Slip::FreeSlip;
+        }
+        let sim = run(&s);
+        let (rms, max, cross) = profile_error(&sim, |_| 0.8 * sim.time);
+        eprintln!(
+            "free slip t {}: rms {rms:.2e} max {max:.2e} cross {cross:.2e}",
+            sim.time
+        );
+        assert!(max < 1e-3 && cross < 1e-3, "{rms} {max} {cross}");
+    }
+
+    #[test]
+    fn a_fluid_column_under_gravity_settles_to_the_hydrostatic_pressure() {
+        // g = 1 down; the walls' pressure carries the body force, or the column sags. The
+        // column starts uniform and rings at its acoustic period 2H/c0 = 0.2: the
+        // viscosity is high enough to damp that by e^-10 before t = 3
+        let s = scene(
+            CHANNEL,
+            &[
+                "body_force.acceleration=[0.0, -1.0]",
+                "t_end=3.0",
+                "fluid.viscosity=0.5",
+            ],
+        );
+        let mut sim = run(&s);
+        let p = sim.particles().unwrap();
+        let e = sim.evaluate().unwrap();
+        let eos = crate::Physics::from_scene(&s).unwrap().eos;
+        // least-squares slope of the pressure against height
+        let n = p.len() as f64;
+        let (mut sy, mut sp, mut syy, mut syp) = (0.0, 0.0, 0.0, 0.0);
+        for (x, r) in p.positions.chunks_exact(2).zip(&e.density) {
+            let (y, pr) = (x[1], eos.pressure(*r));
+            sy += y;
+            sp += pr;
+            syy += y * y;
+            syp += y * pr;
+        }
+        let slope = (n * syp - sy * sp) / (n * syy - sy * sy);
+        let fit = |y: f64| (sp - slope * sy) / n + slope * y;
+        // the rows next to the walls: their pressure off the fit, and how far they sank
+        let (mut off, mut sink) = (0.0f64, 0.0f64);
+        for (x, r) in p.positions.chunks_exact(2).zip(&e.density) {
+            let y = x[1];
+            if !(0.05..=0.95).contains(&y) {
+                off = off.max((eos.pressure(*r) - fit(y)).abs());
+                let rest = if y < 0.5 { 0.025 } else { 0.975 };
+                sink = sink.max((y - rest).abs() / 0.05);
+            }
+        }
+        let speed = crate::forces::max_norm(&p.velocities, 2);
+        eprintln!(
+            "hydrostatic t {}: dp/dy {slope:.4} (exact -1), wall rows {off:.2e} off the fit \
+             and {sink:.2e} dx from their sites, max speed {speed:.2e}",
+            sim.time
+        );
+        // without the body force in the wall pressure: slope -1.0087, the wall rows 2.9e-2
+        // off the fit, speed 2.4e-4 (measured); with it: -0.9993, 1.8e-3, 1.7e-5
+        assert!((slope + 1.0).abs() < 0.005, "{slope}");
+        assert!(off < 0.006, "{off}");
+        assert!(speed < 1e-4, "{speed}");
+    }
+
+    #[test]
+    fn a_fluid_particle_behind_a_wall_is_refused_with_its_index() {
+        let s = scene(CHANNEL, &[]);
+        let mut p = crate::Particles::lattice(&s);
+        p.positions[2 * 5 + 1] = -0.01;
+        let e = Simulation::from_particles(&s, p, 0, 0.0, &burn::tensor::Device::default())
+            .err()
+            .unwrap();
+        assert!(
+            matches!(
+                e,
+                SphError::Escaped {
+                    particle: 5,
+                    axis: 1,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("particle 5"), "{e}");
+    }
+}
