@@ -12,8 +12,9 @@
 //! (a lid) is tangential, so the wall slides along itself and only the boundary condition
 //! sees it.
 //!
-//! The force loop ([`crate::forces::evaluate`] with a [`WallState`]) evaluates, for each
-//! wall particle `w` from its fluid neighbours `f`,
+//! The force loop ([`crate::forces::evaluate_with_walls`] with a
+//! [`crate::forces::WallState`]) evaluates, for each wall particle `w` from its fluid
+//! neighbours `f`,
 //! `p_w = [sum_f p_f W_wf + sum_f rho_f (g_f - a_w) . (x_w - x_f) W_wf] / sum_f W_wf`
 //! (`a_w = 0`: walls are at rest or slide at constant speed), its density from the
 //! inverse equation of state, and the velocity the fluid's viscous term sees,
