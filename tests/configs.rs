@@ -81,17 +81,24 @@ fn every_family_config_loads_with_its_member_scenes() {
             // LagrangeBench's 100/50/50, except the session-sized TGV family (10/2/6),
             // the session-sized RPF transient (16/2/6), the ablations' half-resolution
             // TGV (10/2/4) and the full TGV family's test split (1/1/50, seeds 148..199:
-            // its test members are the full family's, seeds 150..199)
+            // its test members are the full family's, seeds 150..199), also in two parts
+            // (1/1/12, test seeds 150..161, and 1/1/38, test seeds 162..199)
+            let test: Vec<u64> = members
+                .iter()
+                .filter(|m| m.split == mrflow_data::SplitName::Test)
+                .map(|m| m.seed)
+                .collect();
             let want = if path.ends_with("tgv2d_small.yaml") {
                 18
             } else if path.ends_with("tgv2d_test50.yaml") {
-                let test: Vec<u64> = members
-                    .iter()
-                    .filter(|m| m.split == mrflow_data::SplitName::Test)
-                    .map(|m| m.seed)
-                    .collect();
                 assert_eq!(test, (150..200).collect::<Vec<u64>>(), "{}", path.display());
                 52
+            } else if path.ends_with("tgv2d_test50_part1.yaml") {
+                assert_eq!(test, (150..162).collect::<Vec<u64>>(), "{}", path.display());
+                14
+            } else if path.ends_with("tgv2d_test50_part2.yaml") {
+                assert_eq!(test, (162..200).collect::<Vec<u64>>(), "{}", path.display());
+                40
             } else if path.ends_with("rpf2d_transient_small.yaml") {
                 24
             } else if path.ends_with("tgv2d_ablation.yaml") {
