@@ -383,13 +383,14 @@ fn wall_pass<T: Real, R: PairRule<T>, const D: usize>(
     let fluid_rho = &density[..first];
     let fluid_p = &pressure[..first];
     let n_wall = density.len() - first;
-    // body force per fluid particle (zero without one)
-    let mut g = vec![T::zero(); first * D];
-    if physics.body_force.is_some() {
+    // body force per fluid particle, only where one acts
+    let g: Option<Vec<T>> = physics.body_force.is_some().then(|| {
+        let mut g = vec![T::zero(); first * D];
         g.par_chunks_exact_mut(D).enumerate().for_each(|(f, out)| {
             physics.body_force_at(&state.positions[f * D..(f + 1) * D], out);
         });
-    }
+        g
+    });
     let rows: Vec<(T, T, [T; D])> = (0..n_wall)
         .into_par_iter()
         .map(|k| {
@@ -408,8 +409,10 @@ fn wall_pass<T: Real, R: PairRule<T>, const D: usize>(
                 }
                 let wt = kern.kernel.w(r2.sqrt());
                 let mut gd = T::zero();
-                for (kk, dk) in d.iter().enumerate() {
-                    gd = gd + g[f * D + kk] * *dk;
+                if let Some(g) = &g {
+                    for (kk, dk) in d.iter().enumerate() {
+                        gd = gd + g[f * D + kk] * *dk;
+                    }
                 }
                 sw = sw + wt;
                 sp = sp + (fluid_p[f] + fluid_rho[f] * gd) * wt;
@@ -554,21 +557,18 @@ fn momentum<T: Real, R: PairRule<T>, const D: usize>(
                         *fk = *fk + coef * (a_i * vel[i * D + kk] + a_j * vel[j * D + kk]);
                     }
                 }
-                match walls {
+                // a wall neighbour's viscous term reads its ghost velocity, none at free slip
+                let (visc, v_j) = match walls {
                     Some((w, ghost)) if j >= first => {
                         let k = j - first;
                         let visc = if w.no_slip[k] { eta } else { T::zero() };
-                        for (kk, fk) in f.iter_mut().enumerate() {
-                            let v_ij = vel[i * D + kk] - ghost[k * D + kk];
-                            *fk = *fk + coef * (visc * v_ij - p_avg * d[kk]);
-                        }
+                        (visc, &ghost[k * D..(k + 1) * D])
                     }
-                    _ => {
-                        for (kk, fk) in f.iter_mut().enumerate() {
-                            let v_ij = vel[i * D + kk] - vel[j * D + kk];
-                            *fk = *fk + coef * (eta * v_ij - p_avg * d[kk]);
-                        }
-                    }
+                    _ => (eta, &vel[j * D..(j + 1) * D]),
+                };
+                for (kk, fk) in f.iter_mut().enumerate() {
+                    let v_ij = vel[i * D + kk] - v_j[kk];
+                    *fk = *fk + coef * (visc * v_ij - p_avg * d[kk]);
                 }
             }
             let mut g = [T::zero(); D];

@@ -13,7 +13,7 @@ use crate::physics::Physics;
 use crate::scene::{EngineKind, Precision, Scene, Start, TransportVelocity};
 use crate::solver::{self, Counters, FINE, Frame, Snapshot, Solver, first_non_finite};
 use crate::verlet::VerletList;
-use crate::walls::{WallParticles, first_escaped};
+use crate::walls::{WallParticles, check_escaped};
 
 /// Fraction of the intended displacement (summed since the start) that may be lost to
 /// rounding before the run is stopped as frozen. A healthy f32 run loses well under 1e-3
@@ -168,15 +168,7 @@ impl Simulation {
                 quantity,
             });
         }
-        if let Some((particle, axis, coordinate)) = first_escaped(scene, &particles.positions) {
-            return Err(SphError::Escaped {
-                step,
-                time,
-                particle,
-                axis,
-                coordinate,
-            });
-        }
+        check_escaped(scene, &particles.positions, step, time)?;
         let physics = Physics::from_scene(scene)?;
         let h = physics.kernel.h;
         let skin = scene.neighbor_skin * h;
@@ -304,15 +296,7 @@ impl Simulation {
             return Err(self.non_finite(i, quantity));
         }
         let fluid = &positions[..self.mass.len() * self.physics.dim];
-        if let Some((particle, axis, coordinate)) = first_escaped(&self.scene, fluid) {
-            return Err(SphError::Escaped {
-                step: self.step,
-                time: self.time,
-                particle,
-                axis,
-                coordinate,
-            });
-        }
+        check_escaped(&self.scene, fluid, self.step, self.time)?;
         if !stats.max_speed.is_finite() {
             let v = self.engine.velocities()?;
             let i = first_non_finite(&[], &v, self.physics.dim).map_or(0, |(i, _)| i);

@@ -142,6 +142,29 @@ pub fn extended_bounds(scene: &Scene) -> (Vec<f64>, Vec<f64>) {
     (to(lo), to(hi))
 }
 
+/// [`first_escaped`] as the run's error: [`SphError::Escaped`](crate::SphError::Escaped)
+/// at `step` and `time` naming the first fluid particle past a wall surface.
+///
+/// # Errors
+/// When a fluid particle of `positions` lies behind a wall.
+pub fn check_escaped(
+    scene: &Scene,
+    positions: &[f64],
+    step: u64,
+    time: f64,
+) -> Result<(), crate::SphError> {
+    match first_escaped(scene, positions) {
+        None => Ok(()),
+        Some((particle, axis, coordinate)) => Err(crate::SphError::Escaped {
+            step,
+            time,
+            particle,
+            axis,
+            coordinate,
+        }),
+    }
+}
+
 /// The first fluid particle (of `positions`, `[n * dim]`) that lies behind a wall of
 /// `scene`, past the wall surface: its index, the axis and the coordinate.
 pub fn first_escaped(scene: &Scene, positions: &[f64]) -> Option<(usize, usize, f64)> {
