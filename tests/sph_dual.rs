@@ -83,7 +83,9 @@ fn crossing_interface_splits_and_merges_and_conserves_mass_and_momentum() {
 #[test]
 fn the_transport_velocity_keeps_the_crossing_flow_on_the_analytic_profile() {
     // particles that split and merge disorder the flow and it sags like a too-viscous
-    // one; the transport velocity of the scene file keeps them ordered
+    // one; the transport velocity of the scene file keeps them ordered. Measured 4.16%
+    // without and 2.07% with it (1.1% before the density followed compression: with the
+    // pressure blind to it, this shear flow had no pressure noise)
     let dev = common::cpu();
     let mut errors = Vec::new();
     for tv in [
@@ -103,7 +105,7 @@ fn the_transport_velocity_keeps_the_crossing_flow_on_the_analytic_profile() {
         errors.push(prof.rel_l2);
     }
     assert!(
-        errors[1] < 0.5 * errors[0] && errors[1] < 0.02,
+        errors[1] < 0.55 * errors[0] && errors[1] < 0.025,
         "{errors:?}"
     );
 }
@@ -415,10 +417,92 @@ fn dual_resolution_scene_errors_name_the_key() {
             "fine_region",
         ),
         ("multi_resolution.capacity=0", "multi_resolution.capacity"),
+        (
+            "multi_resolution.density_reinit=0",
+            "multi_resolution.density_reinit",
+        ),
     ] {
         let e = Scene::load(&path, &[ov.to_string()])
             .unwrap_err()
             .to_string();
         assert!(e.contains("rpf2d_mr.yaml") && e.contains(key), "{ov}: {e}");
     }
+}
+
+/// The amplitude of the mode `sin(k x)` in the velocity along x, mass-weighted.
+fn wave_amplitude(sim: &DualSimulation, k: f64) -> f64 {
+    let s = sim.state();
+    let (mut num, mut den) = (0.0, 0.0);
+    for (i, &m) in s.particles.mass.iter().enumerate() {
+        let w = (k * s.particles.positions[2 * i]).sin();
+        num += m * w * s.particles.velocities[2 * i];
+        den += m * w * w;
+    }
+    num / den
+}
+
+#[test]
+fn a_sound_wave_crosses_the_interface_at_the_speed_of_sound() {
+    // a standing wave u = U sin(k x) cos(c0 k t) along x, through the fine band and both
+    // interfaces: the density must follow the compression for the pressure to push back.
+    // Eq. (11) as the density of every step returns the previous field at any compression
+    // and the wave does not turn (the defect this test pins). Measured: crossing at
+    // 0.2564 T, amplitude -0.919 U at T/2; all coarse 0.253 T and -0.949 U, all fine
+    // 0.250 T and -0.986 U (the viscous decay is 0.4%)
+    let scene = common::scene(
+        "rpf2d_cross",
+        &[
+            "dx=0.025",
+            "body_force=null",
+            "fluid.viscosity=0.002",
+            "fluid.background_pressure=0.0",
+        ],
+    );
+    let dev = common::cpu();
+    let mut snap = DualSimulation::new(&scene, &dev)
+        .unwrap()
+        .snapshot()
+        .unwrap();
+    let (k, u) = (2.0 * std::f64::consts::PI, 0.01);
+    let f = &mut snap.frame;
+    for s in 0..f.kind.len() {
+        f.velocities[2 * s] = u * (k * f.positions[2 * s]).sin();
+    }
+    let mut sim = DualSimulation::restore(&scene, &snap, &dev).unwrap();
+    let c0 = scene.fluid.sound_speed;
+    let period = 2.0 * std::f64::consts::PI / (c0 * k);
+    let mut amplitude = vec![(0.0, wave_amplitude(&sim, k))];
+    while sim.time < 0.75 * period {
+        sim.advance().unwrap();
+        amplitude.push((sim.time, wave_amplitude(&sim, k)));
+    }
+    // first zero crossing (interpolated) against T/4, and the amplitude at T/2
+    let crossing = amplitude
+        .windows(2)
+        .find(|w| w[0].1 > 0.0 && w[1].1 <= 0.0)
+        .map(|w| w[0].0 + (w[1].0 - w[0].0) * w[0].1 / (w[0].1 - w[1].1))
+        .expect("the wave never turned");
+    let half = amplitude
+        .iter()
+        .min_by(|a, b| {
+            (a.0 - 0.5 * period)
+                .abs()
+                .total_cmp(&(b.0 - 0.5 * period).abs())
+        })
+        .unwrap()
+        .1;
+    eprintln!(
+        "sound wave, dx = 0.025, fine band in x: zero crossing at {:.4} T (analytic 0.25), \
+         amplitude at T/2 {:.4} U (analytic -1, viscous decay aside); {} splits, {} merges",
+        crossing / period,
+        half / u,
+        sim.totals.splits,
+        sim.totals.merges
+    );
+    assert!(
+        (crossing / period - 0.25).abs() < 0.01,
+        "{}",
+        crossing / period
+    );
+    assert!((half / u + 1.0).abs() < 0.1, "{}", half / u);
 }

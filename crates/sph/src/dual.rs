@@ -1,8 +1,9 @@
 //! Dual-resolution WCSPH (Hu et al. 2017, CMAME 324:278; `docs/equations.md`): fine
 //! particles of spacing `dx` in the scene's fine region, coarse ones of spacing `2 dx`
 //! elsewhere; a smoothing length and a mass per particle, pairwise `h_ij = (h_i + h_j)/2`,
-//! density by eq. (11) of Bohaju et al. 2023 with `V_j = m_j/rho_j` of the previous
-//! evaluation, and the time step of the finest `h`. The forces are the host force loop of
+//! the density integrated by the continuity equation (volume form) and reset every
+//! `density_reinit` steps by eq. (11) of Bohaju et al. 2023 (`V_j = m_j/rho_j` of the
+//! current densities), and the time step of the finest `h`. The forces are the host force loop of
 //! [`crate::forces`] with the [`TwoLevels`](crate::forces::TwoLevels) pair rule (which explains its one change to
 //! eq. 12), integrated by the same predictor-corrector as the single-resolution engines.
 //!
@@ -38,7 +39,7 @@ struct Live {
     pos: Vec<f64>,
     vel: Vec<f64>,
     mass: Vec<f64>,
-    /// Density of the last evaluation (the `V_j` of eq. 11).
+    /// Density, integrated by the continuity equation.
     rho: Vec<f64>,
     coarse: Vec<bool>,
 }
@@ -95,6 +96,8 @@ pub struct DualSimulation {
     params: AssignParams,
     capacity: Capacity,
     every: u64,
+    /// Steps between resets of the density by eq. (11).
+    reinit: u64,
     /// Smoothing length of fine and coarse particles.
     h: [f64; 2],
     device: Device,
@@ -193,9 +196,10 @@ impl DualSimulation {
             mass,
             coarse,
         };
+        // the lattice's masses are rho0 dx^dim: its density is rho0 (plain summation,
+        // eq. 10, would be several percent off at the interface, where kernels of two
+        // lengths meet; eq. 11 returns a uniform density as it is)
         let mut sim = Self::assemble(scene, mr, physics, region, live, device)?;
-        // the V_j of the first evaluation from plain summation density (eq. 10)
-        sim.live.rho = sim.summation_density();
         let e = sim.forces(&sim.live.pos, &sim.live.vel, &sim.live.rho);
         sim.last = StepStats {
             max_speed: max_norm(&sim.live.vel, dim),
@@ -203,7 +207,6 @@ impl DualSimulation {
             max_shift: e.shift.as_deref().map_or(0.0, |s| max_norm(s, dim)),
             ..Default::default()
         };
-        sim.live.rho = e.density;
         Ok(sim)
     }
 
@@ -259,6 +262,7 @@ impl DualSimulation {
                 splits: slots,
             },
             every: mr.every,
+            reinit: mr.density_reinit,
             h,
             device: device.clone(),
             live,
@@ -372,18 +376,24 @@ impl DualSimulation {
         let margin =
             dt * (self.last.max_speed + self.last.max_shift + 0.5 * dt * self.last.max_accel);
         self.update_neighbors(margin, false)?;
-        // eq. (11) of the predictor uses the densities of the last step; the corrector
-        // those of the predictor
-        let mut previous = std::mem::take(&mut self.live.rho);
+        // the density goes with the predictor-corrector: the predictor's rate takes it to
+        // the half step, where the corrector's rate takes it over the whole step
+        let start = std::mem::take(&mut self.live.rho);
+        let mut stage = start.clone();
+        let mut corrected = false;
         let step = predictor_corrector(&self.live.pos, &self.live.vel, dt, |x, v| {
-            let f = self.forces(x, v, &previous);
-            previous = f.density;
+            let f = self.forces(x, v, &stage);
+            let rate = (f.density_rate.as_deref())
+                .expect("an evaluation with an integrated density returns its rate");
+            let c = if corrected { dt } else { 0.5 * dt };
+            stage = start.iter().zip(rate).map(|(r, d)| r + c * d).collect();
+            corrected = true;
             Ok::<_, SphError>(Rates {
                 acceleration: f.acceleration,
                 shift: f.shift,
             })
         })?;
-        self.live.rho = previous;
+        self.live.rho = stage;
         let stats = crate::engine::fused::host_step_stats(&self.live.pos, &step, dim);
         self.live.pos = step.position;
         self.live.vel = step.velocity;
@@ -401,6 +411,23 @@ impl DualSimulation {
             });
         }
         self.last = stats;
+        if let Some(i) = self
+            .live
+            .rho
+            .iter()
+            .position(|r| !r.is_finite() || *r <= 0.0)
+        {
+            return Err(SphError::NonFinite {
+                step: self.step,
+                time: self.time,
+                particle: self.live.slot[i] as usize,
+                quantity: "density (or not positive)",
+            });
+        }
+        if self.step.is_multiple_of(self.reinit) {
+            self.update_neighbors(0.0, false)?;
+            self.live.rho = self.normalised_density();
+        }
         if self.step.is_multiple_of(self.every) {
             self.pass()?;
         }
@@ -480,21 +507,26 @@ impl DualSimulation {
         Ok(())
     }
 
-    /// Summation density, eq. (10), with `W(r, h_ij)`: the volumes of the first
-    /// evaluation's eq. (11).
-    fn summation_density(&self) -> Vec<f64> {
+    /// Eq. (11) at the current positions with the volumes of the current densities.
+    fn normalised_density(&self) -> Vec<f64> {
         let rule = TwoLevels::new(self.scene.dim(), self.h[0], &self.live.coarse);
         let state = State {
             positions: &self.live.pos,
             velocities: &self.live.vel,
             mass: &self.live.mass,
         };
-        forces::summation_density(&self.physics, &rule, &self.neighbors.list, state)
+        forces::normalised_density(
+            &self.physics,
+            &rule,
+            &self.neighbors.list,
+            state,
+            &self.live.rho,
+        )
     }
 
-    /// Density (eq. 11 with `V_j = m_j / rho_prev_j`), acceleration (eq. 12) and the
-    /// transport-velocity shift at positions `pos` and velocities `vel`.
-    fn forces(&self, pos: &[f64], vel: &[f64], rho_prev: &[f64]) -> forces::Forces<f64> {
+    /// The continuity equation's density rate, acceleration (eq. 12) and the
+    /// transport-velocity shift at positions `pos`, velocities `vel` and densities `rho`.
+    fn forces(&self, pos: &[f64], vel: &[f64], rho: &[f64]) -> forces::Forces<f64> {
         let rule = TwoLevels::new(self.scene.dim(), self.h[0], &self.live.coarse);
         let state = State {
             positions: pos,
@@ -506,7 +538,7 @@ impl DualSimulation {
             &rule,
             &self.neighbors.list,
             state,
-            Some(rho_prev),
+            forces::DensityFrom::Integrated(rho),
         )
     }
 }

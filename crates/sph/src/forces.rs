@@ -1,12 +1,12 @@
-//! The host force loop of both solvers: summation density (eq. 10, or eq. 11 in dual
-//! resolution), the Tait pressure (eq. 13), the transport-velocity shift (Adami et al.
+//! The host force loop of both solvers: summation density (eq. 10; in dual resolution the
+//! continuity equation, reset by eq. 11), the Tait pressure (eq. 13), the transport-velocity shift (Adami et al.
 //! 2013) and the momentum equation (eq. 12), one pass each over the neighbours of every
 //! particle, rayon across particles, no per-edge temporaries. Equation numbers are those of
 //! Bohaju et al. 2023, appendix F (`docs/equations.md`).
 //!
 //! What differs between resolution modes is a [`PairRule`](crate::forces::PairRule): which kernel a pair uses and
-//! the pair weight of eq. (12); the dual-resolution solver also passes the density of its
-//! previous evaluation, which makes the density eq. (11). [`Uniform`](crate::forces::Uniform) is the single-resolution rule, [`TwoLevels`](crate::forces::TwoLevels)
+//! the pair weight of eq. (12); the dual-resolution solver also passes the density it
+//! integrates ([`DensityFrom`](crate::forces::DensityFrom)). [`Uniform`](crate::forces::Uniform) is the single-resolution rule, [`TwoLevels`](crate::forces::TwoLevels)
 //! the dual-resolution one; the single-resolution fused engine and the dual-resolution
 //! solver both call [`evaluate`](crate::forces::evaluate).
 
@@ -81,7 +81,7 @@ impl<T: Real> PairRule<T> for Uniform<T> {
 }
 
 /// Dual resolution (Hu et al. 2017): fine particles of smoothing length `h`, coarse ones
-/// of `2h`, pairs with `W(r, h_ij)`, `h_ij = (h_i + h_j)/2`, density eq. (11), and the pair
+/// of `2h`, pairs with `W(r, h_ij)`, `h_ij = (h_i + h_j)/2`, and the pair
 /// weight `2 V_i V_j` instead of eq. (12)'s `V_i^2 + V_j^2`.
 ///
 /// The two weights are equal for equal volumes, but where a fine particle (volume `V`)
@@ -170,11 +170,27 @@ impl<T: Real> WallState<T> {
     }
 }
 
+/// Where an evaluation's fluid density comes from.
+#[derive(Clone, Copy, Debug)]
+pub enum DensityFrom<'a, T> {
+    /// Eq. (10), `rho_i = sum_j m_j W_ij`, at the evaluated positions.
+    Summation,
+    /// Eq. (11), `rho_i = sum_j m_j W_ij / sum_j V_j W_ij` with the volumes
+    /// `V_j = m_j / rho_j` of these densities.
+    Normalised(&'a [T]),
+    /// These densities as they are (integrated by the continuity equation); the evaluation
+    /// also returns their rate ([`Forces::density_rate`]).
+    Integrated(&'a [T]),
+}
+
 /// What one evaluation computes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Forces<T> {
     /// `[n]` density.
     pub density: Vec<T>,
+    /// `[n]` the continuity equation's `d rho / dt` (zero for wall particles), with
+    /// [`DensityFrom::Integrated`]; `None` otherwise.
+    pub density_rate: Option<Vec<T>>,
     /// `[n * dim]` acceleration, body force included.
     pub acceleration: Vec<T>,
     /// `[n * dim]` transport-velocity shift `tau b`; `None` without a transport velocity.
@@ -224,9 +240,9 @@ impl<'a, T: Real, const D: usize> Pairs<'a, T, D> {
 }
 
 /// Density, pressure, shift and acceleration at `state`, with the pairs listed in `nl`
-/// (every pair within the kernel support must be listed). With `previous_density`, the
-/// density is eq. (11) with the volumes `V_j = m_j / rho_j` of that previous evaluation,
-/// and the shift uses those volumes too; without it, eq. (10) and the new volumes.
+/// (every pair within the kernel support must be listed), the density as `from` says.
+/// With [`DensityFrom::Normalised`] the shift uses the volumes of the densities given;
+/// otherwise those of the evaluation's density.
 ///
 /// # Panics
 /// If the arrays disagree in length (a programming error of the caller).
@@ -235,9 +251,9 @@ pub fn evaluate<T: Real, R: PairRule<T>>(
     rule: &R,
     nl: &NeighborList,
     state: State<'_, T>,
-    previous_density: Option<&[T]>,
+    from: DensityFrom<'_, T>,
 ) -> Forces<T> {
-    evaluate_with_walls(physics, rule, nl, state, previous_density, None)
+    evaluate_with_walls(physics, rule, nl, state, from, None)
 }
 
 /// [`evaluate`] with wall particles (the tail of `state`, from `walls.first`): fluid
@@ -255,12 +271,12 @@ pub fn evaluate_with_walls<T: Real, R: PairRule<T>>(
     rule: &R,
     nl: &NeighborList,
     state: State<'_, T>,
-    previous_density: Option<&[T]>,
+    from: DensityFrom<'_, T>,
     walls: Option<&WallState<T>>,
 ) -> Forces<T> {
     match physics.dim {
-        2 => evaluate_d::<T, R, 2>(physics, rule, nl, state, previous_density, walls, false),
-        _ => evaluate_d::<T, R, 3>(physics, rule, nl, state, previous_density, walls, false),
+        2 => evaluate_d::<T, R, 2>(physics, rule, nl, state, from, walls, false),
+        _ => evaluate_d::<T, R, 3>(physics, rule, nl, state, from, walls, false),
     }
 }
 
@@ -280,8 +296,24 @@ pub fn evaluate_measuring_walls<T: Real, R: PairRule<T>>(
     walls: &WallState<T>,
 ) -> Forces<T> {
     match physics.dim {
-        2 => evaluate_d::<T, R, 2>(physics, rule, nl, state, None, Some(walls), true),
-        _ => evaluate_d::<T, R, 3>(physics, rule, nl, state, None, Some(walls), true),
+        2 => evaluate_d::<T, R, 2>(
+            physics,
+            rule,
+            nl,
+            state,
+            DensityFrom::Summation,
+            Some(walls),
+            true,
+        ),
+        _ => evaluate_d::<T, R, 3>(
+            physics,
+            rule,
+            nl,
+            state,
+            DensityFrom::Summation,
+            Some(walls),
+            true,
+        ),
     }
 }
 
@@ -290,7 +322,7 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     rule: &R,
     nl: &NeighborList,
     state: State<'_, T>,
-    previous_density: Option<&[T]>,
+    from: DensityFrom<'_, T>,
     walls: Option<&WallState<T>>,
     measure: bool,
 ) -> Forces<T> {
@@ -301,9 +333,14 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         state.positions.len(),
         state.velocities.len()
     );
+    let given = match from {
+        DensityFrom::Summation => None,
+        DensityFrom::Normalised(rho) | DensityFrom::Integrated(rho) => Some(rho),
+    };
     assert!(
-        previous_density.is_none_or(|p| p.len() == n),
-        "forces: eq. (11) needs the previous density of every particle"
+        given.is_none_or(|p| p.len() == n),
+        "forces: {n} particles but {} densities given",
+        given.map_or(0, <[T]>::len)
     );
     assert!(
         walls.is_none_or(|w| w.first <= n
@@ -313,7 +350,13 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     );
     let pairs = Pairs::<T, D>::of(physics, state.positions);
     let first = walls.map_or(n, |w| w.first);
-    let mut density = density::<T, R, D>(rule, nl, &pairs, state.mass, previous_density, first);
+    let mut density = match from {
+        DensityFrom::Integrated(rho) => rho.to_vec(),
+        DensityFrom::Normalised(rho) => {
+            density::<T, R, D>(rule, nl, &pairs, state.mass, Some(rho), first)
+        }
+        DensityFrom::Summation => density::<T, R, D>(rule, nl, &pairs, state.mass, None, first),
+    };
     let eos = physics.eos;
     if physics.free_surface {
         // a particle near the free surface misses neighbours: its sum falls below rho0,
@@ -344,8 +387,11 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         None => None,
     };
     let shift = physics.transport.map(|tv| {
-        // the volumes eq. (11) used, or the new ones for plain summation
-        let rho = previous_density.unwrap_or(&density);
+        // the volumes eq. (11) used, or the evaluation's own
+        let rho = match from {
+            DensityFrom::Normalised(rho) => rho,
+            _ => &density,
+        };
         let scale = -tv.tau * tv.pressure;
         transport_shift::<T, R, D>(rule, nl, &pairs, state.mass, rho, scale, first)
     });
@@ -370,6 +416,8 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         }),
     };
     let acceleration = momentum::<T, R, D>(physics, rule, nl, &pairs, state, &fields);
+    let density_rate = matches!(from, DensityFrom::Integrated(_))
+        .then(|| continuity::<T, R, D>(rule, nl, &pairs, state, &fields, first));
     let wall_force = match (measure, &moving) {
         (true, Some((w, _))) => {
             wall_forces::<T, R, D>(physics, rule, nl, &pairs, state, &fields, w)
@@ -378,6 +426,7 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     };
     Forces {
         density,
+        density_rate,
         acceleration,
         shift,
         wall_force,
@@ -418,6 +467,54 @@ fn density<T: Real, R: PairRule<T>, const D: usize>(
             if previous.is_some() { num / den } else { num }
         })
         .collect()
+}
+
+/// The continuity equation `d rho_i / dt = rho_i sum_j V_j (v_i - v_j) . grad_i W_ij`,
+/// `V_j = m_j / rho_j`, for the fluid particles (zero for walls): the volume form, which
+/// gives `-rho div v` for a linear velocity field whatever the particles' masses, so it
+/// holds across a resolution interface. With a transport velocity the particles move
+/// with `v + tau b`, but the fluid is compressed by `v`: along such a path `D rho / Dt =
+/// -rho div v + (tau b) . grad rho`, and the second term (the shift times the density
+/// gradient) is left out. Measured on the crossing RPF scene: with `v + tau b` in this
+/// sum, the shift's push at the resolution interface compresses the density there and
+/// the profile error at t = 2 rose from 2.1% to 12%. A wall neighbour enters with its
+/// wall's velocity.
+fn continuity<T: Real, R: PairRule<T>, const D: usize>(
+    rule: &R,
+    nl: &NeighborList,
+    pairs: &Pairs<'_, T, D>,
+    state: State<'_, T>,
+    fields: &Fields<'_, T>,
+    first: usize,
+) -> Vec<T> {
+    let vel = state.velocities;
+    let mut rate = vec![T::zero(); state.mass.len()];
+    rate[..first]
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(i, out)| {
+            let mut sum = T::zero();
+            for &j in nl.senders_of(i) {
+                let j = j as usize;
+                let k = rule.kernel(i, j);
+                let (d, r2) = pairs.offset(i, j);
+                if r2 >= k.support2 || r2 == T::zero() {
+                    continue;
+                }
+                let u_j = match fields.walls {
+                    Some((w, _)) if j >= first => &w.velocity[(j - first) * D..(j - first + 1) * D],
+                    _ => &vel[j * D..(j + 1) * D],
+                };
+                let mut vd = T::zero();
+                for (kk, dk) in d.iter().enumerate() {
+                    vd = vd + (vel[i * D + kk] - u_j[kk]) * *dk;
+                }
+                let r = r2.sqrt();
+                sum = sum + fields.vol[j] * vd * k.kernel.dw_dr(r) / r;
+            }
+            *out = fields.rho[i] * sum;
+        });
+    rate
 }
 
 /// The wall particles' pressure, density and ghost velocity from their fluid neighbours
@@ -741,6 +838,35 @@ pub fn summation_density<T: Real, R: PairRule<T>>(
     match physics.dim {
         2 => run::<T, R, 2>(physics, rule, nl, state),
         _ => run::<T, R, 3>(physics, rule, nl, state),
+    }
+}
+
+/// Eq. (11) alone, `rho_i = sum_j m_j W_ij / sum_j V_j W_ij` with the volumes
+/// `V_j = m_j / rho_j` of `rho`.
+///
+/// # Panics
+/// If `rho` does not have one value per particle.
+pub fn normalised_density<T: Real, R: PairRule<T>>(
+    physics: &Physics,
+    rule: &R,
+    nl: &NeighborList,
+    state: State<'_, T>,
+    rho: &[T],
+) -> Vec<T> {
+    fn run<T: Real, R: PairRule<T>, const D: usize>(
+        physics: &Physics,
+        rule: &R,
+        nl: &NeighborList,
+        state: State<'_, T>,
+        rho: &[T],
+    ) -> Vec<T> {
+        let pairs = Pairs::<T, D>::of(physics, state.positions);
+        density::<T, R, D>(rule, nl, &pairs, state.mass, Some(rho), state.mass.len())
+    }
+    assert_eq!(rho.len(), state.mass.len(), "one density per particle");
+    match physics.dim {
+        2 => run::<T, R, 2>(physics, rule, nl, state, rho),
+        _ => run::<T, R, 3>(physics, rule, nl, state, rho),
     }
 }
 

@@ -7,7 +7,8 @@
 //! predictor-corrector time integration (eqs. 14-16) and the time-step bound (eq. 17);
 //! optionally the transport velocity of Adami, Hu & Adams (2013) and solid walls by their
 //! generalised wall boundary condition (2012, [`walls`]). Dual resolution follows
-//! Hu et al. (2017): a smoothing length and mass per particle, eq. (11) density, and
+//! Hu et al. (2017): a smoothing length and mass per particle, the continuity equation
+//! reset by eq. (11) for the density, and
 //! splitting and merging with the `mrflow-multires` kit.
 //!
 //! The pieces: [`scene`] (what to simulate), [`physics`] (EOS, body force, time-step

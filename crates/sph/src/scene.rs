@@ -235,7 +235,7 @@ fn default_skin() -> f64 {
 
 /// Dual resolution (Hu et al. 2017, CMAME 324:278; `docs/equations.md`, dual resolution): fine particles of spacing `dx` inside
 /// `fine_region`, coarse ones of spacing `2 dx` elsewhere, smoothing length and mass per
-/// particle, pairwise `h_ij = (h_i + h_j)/2`, density by eq. (11) of Bohaju et al. 2023. Coarse particles
+/// particle, pairwise `h_ij = (h_i + h_j)/2`, density by the continuity equation, reset by eq. (11) of Bohaju et al. 2023. Coarse particles
 /// that enter the fine region split into `2^dim` fine ones; fine particles that enter the
 /// coarse region merge in groups of `2^dim`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -265,10 +265,19 @@ pub struct MultiResolution {
     /// beyond them waits for the next pass.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub slots: Option<usize>,
+    /// The density is integrated by the continuity equation and reset by eq. (11) (its
+    /// normalised summation over the current densities' volumes) every this many steps
+    /// (default `20`).
+    #[serde(default = "default_density_reinit")]
+    pub density_reinit: u64,
 }
 
 fn default_every() -> u64 {
     1
+}
+
+fn default_density_reinit() -> u64 {
+    20
 }
 
 fn default_hysteresis() -> f64 {
@@ -1090,6 +1099,12 @@ impl MultiResolution {
             },
         )?;
         Invalid::check(self.every >= 1, "every", self.every, "must be at least 1")?;
+        Invalid::check(
+            self.density_reinit >= 1,
+            "density_reinit",
+            self.density_reinit,
+            "must be at least 1 (steps between resets of the density by eq. 11)",
+        )?;
         Invalid::check(
             self.hysteresis.is_finite() && self.hysteresis >= std::f64::consts::FRAC_1_SQRT_2,
             "hysteresis",

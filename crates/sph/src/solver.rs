@@ -97,7 +97,7 @@ pub struct PassTotals {
 pub struct Snapshot {
     /// The slots.
     pub frame: Frame,
-    /// `[slots]` density of the last evaluation (the volumes of eq. 11 in dual resolution;
+    /// `[slots]` density (integrated by the continuity equation in dual resolution;
     /// empty for the single-resolution solver, which recomputes it).
     pub density: Vec<f64>,
     /// Scalars: step, statistics of the last step, pass counters.

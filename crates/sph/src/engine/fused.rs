@@ -57,7 +57,7 @@ impl<T: Real> FusedEngine<T> {
             &self.rule,
             nl,
             state,
-            None,
+            forces::DensityFrom::Summation,
             self.walls.as_ref(),
         )
     }
