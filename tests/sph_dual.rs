@@ -506,3 +506,144 @@ fn a_sound_wave_crosses_the_interface_at_the_speed_of_sound() {
     );
     assert!((half / u + 1.0).abs() < 0.1, "{}", half / u);
 }
+
+/// A channel 0.4 x 1 between no-slip walls at y = 0 and 1, periodic in x, driven from rest
+/// by `g = 0.8` (nu = 0.1), fine particles (dx = 0.025) in `fine_region` and coarse
+/// (0.05) elsewhere.
+fn dual_channel(fine_region: &str) -> Scene {
+    let yaml = format!(
+        r#"
+name: dual_channel
+box: [0.4, 1.0]
+periodic: [true, false]
+dx: 0.025
+fluid: {{density: 1.0, viscosity: 0.1, sound_speed: 10.0}}
+body_force: {{kind: constant, acceleration: [0.8, 0.0]}}
+walls:
+  - {{kind: side, axis: 1, side: low}}
+  - {{kind: side, axis: 1, side: high}}
+multi_resolution:
+  fine_region: {fine_region}
+t_end: 1.0
+output: {{every: 100}}
+"#
+    );
+    Scene::from_yaml(&yaml, std::path::Path::new("dual_channel.yaml"), &[])
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// RMS and largest `|u_x - exact(y)|` over the peak of `exact`, and the largest `|u_y|`
+/// over the same, of the fluid particles.
+fn channel_error(sim: &DualSimulation, exact: impl Fn(f64) -> f64) -> (f64, f64, f64) {
+    let p = sim.state().particles;
+    let (mut se, mut max, mut peak, mut cross) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (x, v) in p
+        .positions
+        .chunks_exact(2)
+        .zip(p.velocities.chunks_exact(2))
+    {
+        let u = exact(x[1]);
+        se += (v[0] - u).powi(2);
+        max = max.max((v[0] - u).abs());
+        peak = peak.max(u.abs());
+        cross = cross.max(v[1].abs());
+    }
+    (
+        (se / p.len() as f64).sqrt() / peak,
+        max / peak,
+        cross / peak,
+    )
+}
+
+#[test]
+fn poiseuille_flow_between_walls_holds_at_dual_resolution() {
+    // the walls' layers reach a coarse particle's pairs (5 for h = dx); fine particles on
+    // the lower half (the interface along the flow, coarse particles at the upper wall),
+    // then a fine band across the flow, which particles cross near both walls
+    use mrflow_sph::analytic::channel_poiseuille_ux;
+    let dev = common::cpu();
+    // measured: rms 2.3e-3, max 1.5e-2, cross 1.5e-4 of the peak along the flow (single
+    // resolution at dx = 0.05: 3.3e-3, 5.9e-3); 1.3e-2, 3.2e-2, 2.5e-2 across it, where
+    // splits and merges disorder the particles (no transport velocity here)
+    for (label, region, tol) in [
+        (
+            "fine lower half",
+            "[{kind: band, axis: 1, lo: 0.0, hi: 0.5}]",
+            (0.005, 0.02, 1e-3),
+        ),
+        (
+            "fine band across the flow",
+            "[{kind: band, axis: 0, lo: 0.1, hi: 0.3}]",
+            (0.02, 0.05, 0.05),
+        ),
+    ] {
+        let scene = dual_channel(region);
+        let mut sim = DualSimulation::new(&scene, &dev).unwrap();
+        let m0 = total_mass(&sim);
+        while sim.time < scene.t_end - 1e-12 {
+            sim.advance().unwrap_or_else(|e| panic!("{label}: {e}"));
+        }
+        let (rms, max, cross) =
+            channel_error(&sim, |y| channel_poiseuille_ux(y, sim.time, 0.8, 0.1, 1.0));
+        let t = sim.totals;
+        eprintln!(
+            "dual channel, {label}, t = 1: rms {rms:.2e} max {max:.2e} cross {cross:.2e} of \
+             the peak; {} splits, {} merges",
+            t.splits, t.merges
+        );
+        assert!((total_mass(&sim) - m0).abs() < 1e-13 * m0);
+        assert!(
+            rms < tol.0 && max < tol.1 && cross < tol.2,
+            "{label}: {rms} {max} {cross}"
+        );
+    }
+}
+
+#[test]
+fn the_cylinder_wake_runs_at_dual_resolution_and_restores_bit_for_bit() {
+    // cylinder2d_dual.yaml at dx = 0.04 (coarse 0.08): walls, a disc in the fine box, the
+    // flow controller; wake particles merge downstream and split upstream
+    let scene = common::scene("cylinder2d_dual", &["dx=0.04", "dt=0.0005"]);
+    let dev = common::cpu();
+    let mut sim = DualSimulation::new(&scene, &dev).unwrap();
+    let m0 = total_mass(&sim);
+    let mut first = DualSimulation::new(&scene, &dev).unwrap();
+    while sim.time < 0.5 - 1e-12 {
+        sim.advance().unwrap();
+        first.advance().unwrap();
+    }
+    let snap = first.snapshot().unwrap();
+    let mut second = DualSimulation::restore(&scene, &snap, &dev).unwrap();
+    while sim.time < 1.0 - 1e-12 {
+        sim.advance().unwrap();
+        second.advance().unwrap();
+    }
+    assert_eq!(second.state(), sim.state());
+    assert_eq!(second.totals, sim.totals);
+    let f = sim.wall_forces();
+    let u = sim.mean_velocity(0);
+    let drag = 2.0 * f[4] / (1.0 * 1.0 * 0.2);
+    eprintln!(
+        "dual cylinder, dx = 0.04, t = 1: mean u {u:.4}, disc C_D {drag:.3}, channel walls' \
+         drag {:.3} {:.3}, {} splits, {} merges, {} particles",
+        f[0],
+        f[2],
+        sim.totals.splits,
+        sim.totals.merges,
+        sim.len()
+    );
+    assert!((total_mass(&sim) - m0).abs() < 1e-13 * m0);
+    assert!((u - 1.0).abs() < 0.05, "{u}");
+    assert!(drag > 1.0 && drag < 10.0, "{drag}");
+    assert!(f[0] > 0.0 && f[2] > 0.0, "{f:?}");
+    assert!(sim.totals.splits > 0 && sim.totals.merges > 0);
+    // a body that reaches out of the fine region is refused, naming the wall
+    let path = common::root().join("configs/scenes/cylinder2d_dual.yaml");
+    let e = Scene::load(
+        &path,
+        &["multi_resolution.fine_region=[{kind: box, lo: [0.55, 0.12], hi: [1.6, 0.68]}]".into()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("walls[2]") && e.contains("fine region"), "{e}");
+}

@@ -1,6 +1,8 @@
-//! Accuracy against cost of the dual-resolution solver on the reverse Poiseuille flow:
+//! Accuracy against cost of the dual-resolution solver: on the reverse Poiseuille flow,
 //! fine-only, coarse-only and dual-resolution runs (bands along the flow, interface across
-//! it) against the analytic series, each with its run time per simulated time unit.
+//! it) against the analytic series; on the cylinder wake, coarse-only and dual-resolution
+//! runs against the fine-only one (drag, Strouhal number, the wake's velocity profile);
+//! each with its run time per simulated time unit.
 
 use std::path::Path;
 use std::time::Instant;
@@ -13,7 +15,9 @@ use mrflow_multires::Region;
 use mrflow_sph::{Particles, Scene};
 
 use crate::plot::{LinePlot, Mark, Series, line_plot};
-use crate::validate::{PROFILE_BINS, Profile, rpf_profile, validation_dt};
+use crate::validate::{
+    PROFILE_BINS, Profile, WakeResult, rpf_profile, validate_cylinder, validation_dt,
+};
 
 /// Profile errors of one run at one time.
 #[derive(Clone, Debug, Serialize)]
@@ -349,6 +353,155 @@ pub fn plot(dir: &Path, runs: &[TradeRun]) -> Result<()> {
             y_label: "relative L2 error of u_x(y) [%]",
             log_y: true,
             series: &cost,
+        },
+    )?;
+    Ok(())
+}
+
+/// One run of the wake comparison and how far it is from the fine-only run.
+#[derive(Clone, Debug, Serialize)]
+pub struct WakeTradeRun {
+    /// What it is (`fine only`, ...).
+    pub label: String,
+    /// Wall seconds per simulated time unit.
+    pub wall_per_time: f64,
+    /// That over the fine-only run's.
+    pub cost: f64,
+    /// `|C_D - C_D,fine| / C_D,fine` of the mean drag.
+    pub drag_error: f64,
+    /// `|St - St_fine| / St_fine`; `None` where either run did not shed.
+    pub strouhal_error: Option<f64>,
+    /// Relative L2 distance of the wake's mean `u_x` profile from the fine-only run's.
+    pub mean_u_error: f64,
+    /// The same of the `u_y` fluctuation's profile.
+    pub rms_v_error: f64,
+    /// The run's drag, lift, Strouhal number and profile.
+    pub wake: WakeResult,
+}
+
+/// The scenes of the wake comparison.
+pub struct WakeScenes<'a> {
+    /// Single resolution (`cylinder2d.yaml`), run at the dual scene's `dx` and twice it.
+    pub single: &'a Scene,
+    /// Dual resolution (`cylinder2d_dual.yaml`).
+    pub dual: &'a Scene,
+}
+
+/// Runs the cylinder wake fine only (the dual scene's `dx` and time step), coarse only
+/// (twice the spacing, twice the step where eq. 17 allows it) and at dual resolution to
+/// `t_end`, and compares the last two with the first from `average_from` on.
+///
+/// # Errors
+/// A scene that is not a cylinder wake, a solver failure.
+pub fn run_wake_tradeoff(
+    scenes: &WakeScenes<'_>,
+    t_end: f64,
+    average_from: f64,
+    device: &Device,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<WakeTradeRun>> {
+    let dx = scenes.dual.dx;
+    let mut single = scenes.single.clone();
+    single.dt = scenes.dual.dt;
+    let mut coarse = scenes.single.clone();
+    coarse.dt = scenes.dual.dt.map(|dt| 2.0 * dt);
+    let mut wakes = Vec::new();
+    // the dual run first: a failure shows before the long fine-only run
+    for (label, scene, spacing) in [
+        ("dual", scenes.dual, dx),
+        ("fine only", &single, dx),
+        ("coarse only", &coarse, 2.0 * dx),
+    ] {
+        let mut r = validate_cylinder(scene, &[spacing], t_end, average_from, device, |m| {
+            progress(&format!("{label}: {m}"))
+        })?;
+        wakes.push((label, r.remove(0)));
+    }
+    wakes.rotate_left(1);
+    let fine = wakes[0].1.clone();
+    let fine_cost = fine.wall_s / t_end;
+    Ok(wakes
+        .into_iter()
+        .map(|(label, w)| {
+            let (mean_u_error, rms_v_error) = w.profile.distance(&fine.profile);
+            WakeTradeRun {
+                label: label.into(),
+                wall_per_time: w.wall_s / t_end,
+                cost: w.wall_s / t_end / fine_cost,
+                drag_error: (w.drag_mean - fine.drag_mean).abs() / fine.drag_mean.abs(),
+                strouhal_error: w
+                    .strouhal
+                    .zip(fine.strouhal)
+                    .map(|(a, b)| (a - b).abs() / b),
+                mean_u_error,
+                rms_v_error,
+                wake: w,
+            }
+        })
+        .collect())
+}
+
+/// The wake comparison as a Markdown table.
+pub fn wake_markdown(runs: &[WakeTradeRun]) -> String {
+    let mut s = String::from(
+        "| run | particles | dt | wall s per time unit | cost vs fine only | mean C_D (error) | \
+         St (error) | max C_L | wake mean u_x error | wake u_y rms error | splits | merges |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in runs {
+        let w = &r.wake;
+        let st = match (w.strouhal, r.strouhal_error) {
+            (Some(st), Some(e)) => format!("{st:.3} ({:.1}%)", 100.0 * e),
+            (Some(st), None) => format!("{st:.3}"),
+            _ => "no shedding".into(),
+        };
+        s += &format!(
+            "| {} | {} | {:.2e} | {:.1} | {:.2} | {:.3} ({:.1}%) | {} | {:.2} | {:.1}% | {:.1}% | {} | {} |\n",
+            r.label,
+            w.n,
+            w.dt,
+            r.wall_per_time,
+            r.cost,
+            w.drag_mean,
+            100.0 * r.drag_error,
+            st,
+            w.lift_max,
+            100.0 * r.mean_u_error,
+            100.0 * r.rms_v_error,
+            w.splits,
+            w.merges
+        );
+    }
+    s
+}
+
+/// The wake's mean `u_x` and `u_y` fluctuation profiles of every run
+/// (`tradeoff_wake_profiles.png`).
+pub fn wake_plot(dir: &Path, runs: &[WakeTradeRun]) -> Result<()> {
+    let mut series = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        let p = &r.wake.profile;
+        series.push(Series {
+            label: format!("{}: mean u_x", r.label),
+            points: p.y.iter().zip(&p.mean_u).map(|(&y, &u)| (y, u)).collect(),
+            mark: Mark::Line,
+            colour: Some(k),
+        });
+        series.push(Series {
+            label: format!("{}: rms u_y", r.label),
+            points: p.y.iter().zip(&p.rms_v).map(|(&y, &v)| (y, v)).collect(),
+            mark: Mark::Dots,
+            colour: Some(k),
+        });
+    }
+    line_plot(
+        &dir.join("tradeoff_wake_profiles.png"),
+        &LinePlot {
+            title: "cylinder wake 2 D behind the disc: fine only, coarse only, dual",
+            x_label: "y",
+            y_label: "u_x mean, u_y rms",
+            log_y: false,
+            series: &series,
         },
     )?;
     Ok(())

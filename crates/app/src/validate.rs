@@ -13,6 +13,7 @@ use serde::Serialize;
 
 use mrflow_graphs::BodyForce;
 use mrflow_sph::analytic::{reverse_poiseuille_ux, taylor_green_kinetic_energy};
+use mrflow_sph::dual::DualSimulation;
 use mrflow_sph::reference::{
     CavityProfiles, FrontError, GHIA_RE100_U, GHIA_RE100_V, KOSHIZUKA_OKA, MARTIN_MOYCE_N2_2,
     MARTIN_MOYCE_N2_2_SMALL, SANGANI_ACRIVOS_SQUARE, SCHAEFER_TUREK_2D2, WakeReference,
@@ -579,8 +580,186 @@ pub struct WakeResult {
     pub body_force_mean: f64,
     /// Schaefer & Turek's 2D-2 figures, the nearest published case.
     pub reference: WakeReference,
-    /// Wall time (s).
+    /// The wake's velocity across the channel behind the disc, from `average_from` on.
+    pub profile: WakeProfile,
+    /// `single` or `dual` resolution.
+    pub resolution: String,
+    /// Splits and merges (dual resolution).
+    pub splits: u64,
+    /// Merges.
+    pub merges: u64,
+    /// Wall time (s) of the run, set-up and measurement included.
     pub wall_s: f64,
+}
+
+/// The wake's velocity across the channel at a station behind the disc: the fluid
+/// particles within [`WAKE_SLAB`] `D` of `x`, binned in `y`, sampled every
+/// [`WAKE_SAMPLE`] time units.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct WakeProfile {
+    /// The station, [`WAKE_STATION`] diameters behind the disc's centre.
+    pub x: f64,
+    /// Bin centres across the channel.
+    pub y: Vec<f64>,
+    /// Mean `u_x` per bin.
+    pub mean_u: Vec<f64>,
+    /// Root-mean-square fluctuation of `u_y` per bin (about its mean): the shedding's
+    /// signature.
+    pub rms_v: Vec<f64>,
+    /// Samples taken.
+    pub samples: usize,
+}
+
+impl WakeProfile {
+    /// Relative L2 distances `(mean u, rms v)` of this profile from `reference`'s (the
+    /// same bins).
+    pub fn distance(&self, reference: &WakeProfile) -> (f64, f64) {
+        let rel = |a: &[f64], b: &[f64]| {
+            let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+            let den: f64 = b.iter().map(|y| y * y).sum();
+            (num / den.max(f64::MIN_POSITIVE)).sqrt()
+        };
+        (
+            rel(&self.mean_u, &reference.mean_u),
+            rel(&self.rms_v, &reference.rms_v),
+        )
+    }
+}
+
+/// The wake profile's station behind the disc's centre, in diameters.
+pub const WAKE_STATION: f64 = 2.0;
+/// Half the width of the wake profile's slab, in diameters.
+pub const WAKE_SLAB: f64 = 0.2;
+/// Bins of the wake profile across the channel.
+pub const WAKE_BINS: usize = 16;
+/// Time between the wake profile's samples.
+pub const WAKE_SAMPLE: f64 = 0.05;
+
+/// Sums of the wake profile while it is sampled.
+struct ProfileSums {
+    x: f64,
+    half: f64,
+    height: f64,
+    count: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    v2: Vec<f64>,
+    samples: usize,
+}
+
+impl ProfileSums {
+    fn new(x: f64, half: f64, height: f64) -> Self {
+        Self {
+            x,
+            half,
+            height,
+            count: vec![0.0; WAKE_BINS],
+            u: vec![0.0; WAKE_BINS],
+            v: vec![0.0; WAKE_BINS],
+            v2: vec![0.0; WAKE_BINS],
+            samples: 0,
+        }
+    }
+
+    fn add(&mut self, p: &Particles) {
+        let d = p.dim;
+        for (x, v) in p
+            .positions
+            .chunks_exact(d)
+            .zip(p.velocities.chunks_exact(d))
+        {
+            if (x[0] - self.x).abs() > self.half {
+                continue;
+            }
+            let b = ((x[1] / self.height * WAKE_BINS as f64) as usize).min(WAKE_BINS - 1);
+            self.count[b] += 1.0;
+            self.u[b] += v[0];
+            self.v[b] += v[1];
+            self.v2[b] += v[1] * v[1];
+        }
+        self.samples += 1;
+    }
+
+    fn profile(&self) -> WakeProfile {
+        let n = |b: usize| self.count[b].max(1.0);
+        WakeProfile {
+            x: self.x,
+            y: (0..WAKE_BINS)
+                .map(|b| (b as f64 + 0.5) * self.height / WAKE_BINS as f64)
+                .collect(),
+            mean_u: (0..WAKE_BINS).map(|b| self.u[b] / n(b)).collect(),
+            rms_v: (0..WAKE_BINS)
+                .map(|b| {
+                    let m = self.v[b] / n(b);
+                    (self.v2[b] / n(b) - m * m).max(0.0).sqrt()
+                })
+                .collect(),
+            samples: self.samples,
+        }
+    }
+}
+
+/// What the wake measurement reads of a running solver, single or dual resolution.
+trait WakeSolver {
+    fn advance(&mut self) -> Result<()>;
+    fn step(&self) -> u64;
+    fn time(&self) -> f64;
+    /// The force the fluid exerts on each wall, `[walls * dim]`.
+    fn wall_forces(&mut self) -> Result<Vec<f64>>;
+    /// The flow controller's mean velocity and body force along x.
+    fn control(&mut self) -> Result<(f64, f64)>;
+    fn fluid(&self) -> Result<Particles>;
+    /// Splits and merges so far.
+    fn passes(&self) -> (u64, u64) {
+        (0, 0)
+    }
+}
+
+impl WakeSolver for Simulation {
+    fn advance(&mut self) -> Result<()> {
+        Simulation::advance(self)?;
+        Ok(())
+    }
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn wall_forces(&mut self) -> Result<Vec<f64>> {
+        Ok(self.evaluate()?.wall_force)
+    }
+    fn control(&mut self) -> Result<(f64, f64)> {
+        Ok((self.mean_velocity(0)?, self.driving_acceleration()))
+    }
+    fn fluid(&self) -> Result<Particles> {
+        Ok(self.particles()?)
+    }
+}
+
+impl WakeSolver for DualSimulation {
+    fn advance(&mut self) -> Result<()> {
+        DualSimulation::advance(self)?;
+        Ok(())
+    }
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn wall_forces(&mut self) -> Result<Vec<f64>> {
+        Ok(DualSimulation::wall_forces(self))
+    }
+    fn control(&mut self) -> Result<(f64, f64)> {
+        Ok((self.mean_velocity(0), self.driving_acceleration()))
+    }
+    fn fluid(&self) -> Result<Particles> {
+        Ok(self.state().particles)
+    }
+    fn passes(&self) -> (u64, u64) {
+        (self.totals.splits, self.totals.merges)
+    }
 }
 
 /// The width of the centred moving average of the wake's forces (time units): a tenth of
@@ -630,28 +809,46 @@ pub fn validate_cylinder(
     }
     let rho0 = scene.fluid.density;
     let coefficient = 2.0 / (rho0 * u * u * diameter);
+    let Wall::Disc { centre, .. } = &scene.walls[disc] else {
+        unreachable!("a disc was found");
+    };
+    let station = centre[0] + WAKE_STATION * diameter;
     let mut results = Vec::new();
     for &dx in dxs {
-        let (s, dt) = at_spacing(scene, dx, 2.0 * u);
+        let (mut s, dt) = at_spacing(scene, dx, 2.0 * u);
         let start = std::time::Instant::now();
-        let mut sim = start_run(&s, dt, t_end, device)?;
+        s.dt = Some(dt);
+        s.t_end = t_end;
+        s.revalidate(Path::new(&format!("{} (dx = {})", scene.name, dx)))?;
+        let dual = s.multi_resolution.is_some();
+        let mut sim: Box<dyn WakeSolver> = if dual {
+            Box::new(DualSimulation::new(&s, device)?)
+        } else {
+            Box::new(Simulation::new(&s, device)?)
+        };
         let every = ((0.0025 / dt).round() as u64).max(1);
+        let sample_every = ((WAKE_SAMPLE / dt).round() as u64).max(1);
         let steps = (t_end / dt).round() as u64;
         let mut history = Vec::new();
-        while sim.step < steps {
+        let mut sums = ProfileSums::new(station, WAKE_SLAB * diameter, s.box_size[1]);
+        while sim.step() < steps {
             sim.advance()?;
-            if sim.step % every == 0 {
-                let f = sim.evaluate()?.wall_force;
+            if sim.step() % every == 0 {
+                let f = sim.wall_forces()?;
+                let (mean, g) = sim.control()?;
                 history.push((
-                    sim.time,
+                    sim.time(),
                     coefficient * f[2 * disc],
                     coefficient * f[2 * disc + 1],
-                    sim.mean_velocity(0)?,
-                    sim.driving_acceleration(),
+                    mean,
+                    g,
                 ));
             }
-            if sim.step % (400 * every) == 0 {
-                progress(&format!("cylinder wake dx = {dx}: t = {:.2}", sim.time));
+            if sim.step() % sample_every == 0 && sim.time() >= average_from - 1e-9 {
+                sums.add(&sim.fluid()?);
+            }
+            if sim.step() % (400 * every) == 0 {
+                progress(&format!("cylinder wake dx = {dx}: t = {:.2}", sim.time()));
             }
         }
         let sample = every as f64 * dt;
@@ -697,10 +894,10 @@ pub fn validate_cylinder(
         });
         results.push(WakeResult {
             dx,
-            n: sim.particles()?.len(),
+            n: sim.fluid()?.len(),
             wall_particles: mrflow_sph::walls::WallParticles::of(&s).len(),
             dt,
-            steps: sim.step,
+            steps: sim.step(),
             diameter,
             mean_velocity: u,
             reynolds: u * diameter * rho0 / scene.fluid.viscosity,
@@ -714,6 +911,10 @@ pub fn validate_cylinder(
             reference: SCHAEFER_TUREK_2D2,
             history,
             filtered,
+            profile: sums.profile(),
+            resolution: if dual { "dual" } else { "single" }.into(),
+            splits: sim.passes().0,
+            merges: sim.passes().1,
             wall_s: start.elapsed().as_secs_f64(),
         });
     }

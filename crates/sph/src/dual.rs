@@ -11,6 +11,12 @@
 //! fine region and merges fine ones that entered the coarse region (planned on the host,
 //! applied as tensor operations on the device). The state lives in `capacity` node slots;
 //! the force loops run over the live particles in slot order.
+//!
+//! Walls ([`crate::walls`]) are fine particles on the fine lattice, `ceil(4.5 h / dx)`
+//! layers deep (a coarse particle meets them with `h_ij = 1.5 h`), after the fluid in the
+//! force loops; a body must lie in the fine region. The continuity equation sees a wall
+//! neighbour with its wall's velocity and its extrapolated density, eq. (11) leaves walls
+//! out (it is normalised), and a fluid particle through a wall stops the run.
 
 use burn::tensor::{DType, Device, Tensor, TensorData};
 use mrflow_graphs::{NeighborList, PeriodicBox, Radius, SearchMethod, search};
@@ -30,6 +36,8 @@ use crate::solver::{
     self, COARSE, Counters, EMPTY, FINE, Frame, Snapshot, Solver, first_non_finite,
 };
 use crate::verlet::VerletList;
+use crate::walls::{WallParticles, check_escaped};
+use std::borrow::Cow;
 
 /// The live particles in slot order.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -102,6 +110,14 @@ pub struct DualSimulation {
     h: [f64; 2],
     device: Device,
     live: Live,
+    /// The wall particles, if the scene has walls.
+    walls: Option<(WallParticles, forces::WallState<f64>)>,
+    /// Masses of the live particles and then the walls'.
+    mass_all: Vec<f64>,
+    /// Coarse flags of the live particles and then the walls' (fine).
+    coarse_all: Vec<bool>,
+    /// The flow controller's integral of the velocity error.
+    flow_integral: f64,
     neighbors: VerletList,
     /// Steps taken.
     pub step: u64,
@@ -175,14 +191,21 @@ impl DualSimulation {
             physics.geometry.clone(),
             "multi_resolution.fine_region",
         )?;
-        let (mut positions, coarse) = initial_lattice(scene, &region);
+        let (sites, coarse) = initial_lattice(scene, &region);
+        let mut positions = sites.clone();
         jitter(scene, &mut positions, |i| {
             scene.dx * if coarse[i] { 2.0 } else { 1.0 }
         });
+        // a site the jitter moved into a body stays where it was
+        let dim = scene.dim();
+        for (x, site) in positions.chunks_exact_mut(dim).zip(sites.chunks_exact(dim)) {
+            if scene.is_solid(x) {
+                x.copy_from_slice(site);
+            }
+        }
         let mut velocities = vec![0.0; positions.len()];
         initial_velocity(scene, &mut positions, &mut velocities);
         let rho0 = scene.fluid.density;
-        let dim = scene.dim();
         let mass: Vec<f64> = coarse
             .iter()
             .map(|&c| rho0 * (if c { 2.0 * scene.dx } else { scene.dx }).powi(dim as i32))
@@ -202,7 +225,7 @@ impl DualSimulation {
         let mut sim = Self::assemble(scene, mr, physics, region, live, device)?;
         let e = sim.forces(&sim.live.pos, &sim.live.vel, &sim.live.rho);
         sim.last = StepStats {
-            max_speed: max_norm(&sim.live.vel, dim),
+            max_speed: max_norm(&sim.live.vel, dim).max(sim.wall_speed()),
             max_accel: max_norm(&e.acceleration, dim),
             max_shift: e.shift.as_deref().map_or(0.0, |s| max_norm(s, dim)),
             ..Default::default()
@@ -247,9 +270,19 @@ impl DualSimulation {
         let h_f = physics.kernel.h;
         let h = [h_f, 2.0 * h_f];
         let skin = scene.neighbor_skin * h_f;
-        let geometry = physics.geometry.clone();
-        let neighbors = VerletList::new(&live.pos, geometry.clone(), skin, || {
-            mixed_list(&live.pos, &live.coarse, &geometry, h, skin)
+        let walls = WallParticles::of(scene);
+        let walls = (!walls.is_empty()).then(|| {
+            let state = forces::WallState::new(n, &walls);
+            (walls, state)
+        });
+        let (mass_all, coarse_all) = with_walls(&live, walls.as_ref());
+        let all = extend(
+            &live.pos,
+            walls.as_ref().map(|(w, _)| w.positions.as_slice()),
+        );
+        let geometry = physics.search_box.clone();
+        let neighbors = VerletList::new(&all, geometry.clone(), skin, || {
+            mixed_list(&all, &coarse_all, &geometry, h, skin)
         })?;
         Ok(Self {
             scene: scene.clone(),
@@ -266,6 +299,10 @@ impl DualSimulation {
             h,
             device: device.clone(),
             live,
+            walls,
+            mass_all,
+            coarse_all,
+            flow_integral: 0.0,
             neighbors,
             step: 0,
             time: 0.0,
@@ -309,10 +346,13 @@ impl DualSimulation {
                 quantity,
             });
         }
+        check_escaped(scene, &sim.live.pos, snap.counters.step, f.time)?;
         sim.step = snap.counters.step;
         sim.time = f.time;
         sim.totals = snap.counters.totals;
         sim.last = snap.counters.last;
+        sim.flow_integral = snap.counters.flow_integral;
+        sim.refresh_walls();
         sim.update_neighbors(0.0, true)?;
         Ok(sim)
     }
@@ -373,6 +413,17 @@ impl DualSimulation {
     pub fn advance(&mut self) -> Result<StepStats, SphError> {
         let dt = self.next_dt()?;
         let dim = self.scene.dim();
+        let live = &self.live;
+        let mut integral = self.flow_integral;
+        if let Some(force) = solver::controlled_body_force(
+            &self.scene,
+            |axis| Ok(solver::mean_velocity(&live.mass, &live.vel, dim, axis)),
+            &mut integral,
+            dt,
+        )? {
+            self.physics.body_force = Some(force);
+        }
+        self.flow_integral = integral;
         let margin =
             dt * (self.last.max_speed + self.last.max_shift + 0.5 * dt * self.last.max_accel);
         self.update_neighbors(margin, false)?;
@@ -394,7 +445,8 @@ impl DualSimulation {
             })
         })?;
         self.live.rho = stage;
-        let stats = crate::engine::fused::host_step_stats(&self.live.pos, &step, dim);
+        let mut stats = crate::engine::fused::host_step_stats(&self.live.pos, &step, dim);
+        stats.max_speed = stats.max_speed.max(self.wall_speed());
         self.live.pos = step.position;
         self.live.vel = step.velocity;
         for x in self.live.pos.chunks_exact_mut(dim) {
@@ -410,6 +462,7 @@ impl DualSimulation {
                 quantity,
             });
         }
+        check_escaped(&self.scene, &self.live.pos, self.step, self.time)?;
         self.last = stats;
         if let Some(i) = self
             .live
@@ -479,6 +532,8 @@ impl DualSimulation {
         self.live = read_nodes(out, dim)?;
         let after = Moments::of(&self.live.mass, &self.live.vel, dim);
         self.record(&report, &before, &after);
+        check_escaped(&self.scene, &self.live.pos, self.step, self.time)?;
+        self.refresh_walls();
         self.update_neighbors(0.0, true)?;
         Ok(report)
     }
@@ -499,47 +554,138 @@ impl DualSimulation {
     }
 
     fn update_neighbors(&mut self, margin: f64, force: bool) -> Result<(), SphError> {
-        let (live, geometry, h) = (&self.live, &self.physics.geometry, self.h);
+        let (geometry, h, coarse) = (&self.physics.search_box, self.h, &self.coarse_all);
+        let all = extend(&self.live.pos, self.wall_positions());
         let skin = self.neighbors.skin();
-        self.neighbors.update(&live.pos, margin, force, || {
-            mixed_list(&live.pos, &live.coarse, geometry, h, skin)
+        self.neighbors.update(&all, margin, force, || {
+            mixed_list(&all, coarse, geometry, h, skin)
         })?;
         Ok(())
     }
 
-    /// Eq. (11) at the current positions with the volumes of the current densities.
-    fn normalised_density(&self) -> Vec<f64> {
-        let rule = TwoLevels::new(self.scene.dim(), self.h[0], &self.live.coarse);
-        let state = State {
-            positions: &self.live.pos,
-            velocities: &self.live.vel,
-            mass: &self.live.mass,
+    /// The masses and coarse flags of live particles and walls, and the walls' first
+    /// index, after the live set changed.
+    fn refresh_walls(&mut self) {
+        (self.mass_all, self.coarse_all) = with_walls(&self.live, self.walls.as_ref());
+        if let Some((_, state)) = &mut self.walls {
+            state.first = self.live.mass.len();
+        }
+    }
+
+    fn wall_positions(&self) -> Option<&[f64]> {
+        self.walls.as_ref().map(|(w, _)| w.positions.as_slice())
+    }
+
+    /// The largest wall speed (a lid), 0 without walls.
+    fn wall_speed(&self) -> f64 {
+        self.walls.as_ref().map_or(0.0, |(w, _)| w.max_speed())
+    }
+
+    /// A per-particle field of the live particles followed by `fill` for each wall
+    /// particle (`width` values each).
+    fn with_wall_values<'a>(&self, fluid: &'a [f64], width: usize, fill: f64) -> Cow<'a, [f64]> {
+        match &self.walls {
+            None => Cow::Borrowed(fluid),
+            Some((w, _)) => {
+                let mut all = fluid.to_vec();
+                all.resize(fluid.len() + w.len() * width, fill);
+                Cow::Owned(all)
+            }
+        }
+    }
+
+    /// The force the fluid exerts on each wall of the scene, `[walls * dim]` (empty
+    /// without walls), at the current state.
+    pub fn wall_forces(&self) -> Vec<f64> {
+        let Some((_, walls)) = &self.walls else {
+            return Vec::new();
         };
-        forces::normalised_density(
+        let dim = self.scene.dim();
+        let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
+        let x = extend(&self.live.pos, self.wall_positions());
+        let v = self.with_wall_values(&self.live.vel, dim, 0.0);
+        let rho = self.with_wall_values(&self.live.rho, 1, self.scene.fluid.density);
+        let state = State {
+            positions: &x,
+            velocities: &v,
+            mass: &self.mass_all,
+        };
+        forces::evaluate_measuring_walls(
             &self.physics,
             &rule,
             &self.neighbors.list,
             state,
-            &self.live.rho,
+            forces::DensityFrom::Integrated(&rho),
+            walls,
         )
+        .wall_force
+    }
+
+    /// The mass-weighted mean velocity along `axis` (the flow controller's measure).
+    pub fn mean_velocity(&self, axis: usize) -> f64 {
+        solver::mean_velocity(&self.live.mass, &self.live.vel, self.scene.dim(), axis)
+    }
+
+    /// The body force's current component along the flow controller's axis (0 without a
+    /// constant body force).
+    pub fn driving_acceleration(&self) -> f64 {
+        let axis = self.scene.flow_control.as_ref().map_or(0, |f| f.axis);
+        match &self.physics.body_force {
+            Some(mrflow_graphs::BodyForce::Constant { acceleration }) => acceleration[axis],
+            _ => 0.0,
+        }
+    }
+
+    /// Eq. (11) at the current positions with the volumes of the current densities.
+    fn normalised_density(&self) -> Vec<f64> {
+        let dim = self.scene.dim();
+        let n = self.live.mass.len();
+        let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
+        let x = extend(&self.live.pos, self.wall_positions());
+        let v = self.with_wall_values(&self.live.vel, dim, 0.0);
+        let rho = self.with_wall_values(&self.live.rho, 1, self.scene.fluid.density);
+        let state = State {
+            positions: &x,
+            velocities: &v,
+            mass: &self.mass_all,
+        };
+        let mut out =
+            forces::normalised_density(&self.physics, &rule, &self.neighbors.list, state, &rho, n);
+        out.truncate(n);
+        out
     }
 
     /// The continuity equation's density rate, acceleration (eq. 12) and the
     /// transport-velocity shift at positions `pos`, velocities `vel` and densities `rho`.
     fn forces(&self, pos: &[f64], vel: &[f64], rho: &[f64]) -> forces::Forces<f64> {
-        let rule = TwoLevels::new(self.scene.dim(), self.h[0], &self.live.coarse);
+        let dim = self.scene.dim();
+        let n = self.live.mass.len();
+        let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
+        let x = extend(pos, self.wall_positions());
+        let v = self.with_wall_values(vel, dim, 0.0);
+        let rho = self.with_wall_values(rho, 1, self.scene.fluid.density);
         let state = State {
-            positions: pos,
-            velocities: vel,
-            mass: &self.live.mass,
+            positions: &x,
+            velocities: &v,
+            mass: &self.mass_all,
         };
-        forces::evaluate(
+        let mut f = forces::evaluate_with_walls(
             &self.physics,
             &rule,
             &self.neighbors.list,
             state,
-            forces::DensityFrom::Integrated(rho),
-        )
+            forces::DensityFrom::Integrated(&rho),
+            self.walls.as_ref().map(|(_, w)| w),
+        );
+        f.density.truncate(n);
+        f.acceleration.truncate(n * dim);
+        if let Some(s) = &mut f.shift {
+            s.truncate(n * dim);
+        }
+        if let Some(r) = &mut f.density_rate {
+            r.truncate(n);
+        }
+        f
     }
 }
 
@@ -615,7 +761,7 @@ impl Solver for DualSimulation {
                 step: self.step,
                 last: self.last,
                 totals: self.totals,
-                flow_integral: 0.0,
+                flow_integral: self.flow_integral,
             },
         })
     }
@@ -673,6 +819,27 @@ impl Moments {
     }
 }
 
+/// `fluid` followed by `walls` (borrowed as is without walls).
+fn extend<'a>(fluid: &'a [f64], walls: Option<&[f64]>) -> Cow<'a, [f64]> {
+    match walls {
+        None => Cow::Borrowed(fluid),
+        Some(w) => Cow::Owned([fluid, w].concat()),
+    }
+}
+
+/// The masses and coarse flags of `live` followed by the walls' (fine).
+fn with_walls(
+    live: &Live,
+    walls: Option<&(WallParticles, forces::WallState<f64>)>,
+) -> (Vec<f64>, Vec<bool>) {
+    let (mut mass, mut coarse) = (live.mass.clone(), live.coarse.clone());
+    if let Some((w, _)) = walls {
+        mass.resize(mass.len() + w.len(), w.mass);
+        coarse.resize(coarse.len() + w.len(), false);
+    }
+    (mass, coarse)
+}
+
 /// The initial dual lattice (see [`DualSimulation::new`]): positions and coarse flags.
 pub fn initial_lattice(scene: &Scene, region: &Region) -> (Vec<f64>, Vec<bool>) {
     let dim = scene.dim();
@@ -695,11 +862,16 @@ pub fn initial_lattice(scene: &Scene, region: &Region) -> (Vec<f64>, Vec<bool>) 
         }
         if region.depth(&c[..dim], 0.0) > 0.0 {
             for q in 0..g {
+                let mut x = [0.0; 3];
                 for (k, &ck) in c[..dim].iter().enumerate() {
                     let s = if (q >> k) & 1 == 1 { 0.5 } else { -0.5 };
-                    positions.push(ck + s * scene.dx);
+                    x[k] = ck + s * scene.dx;
                 }
-                coarse.push(false);
+                // a body's sites are solid (a body lies in the fine region)
+                if !scene.is_solid(&x[..dim]) {
+                    positions.extend_from_slice(&x[..dim]);
+                    coarse.push(false);
+                }
             }
         } else {
             positions.extend_from_slice(&c[..dim]);

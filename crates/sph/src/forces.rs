@@ -293,27 +293,12 @@ pub fn evaluate_measuring_walls<T: Real, R: PairRule<T>>(
     rule: &R,
     nl: &NeighborList,
     state: State<'_, T>,
+    from: DensityFrom<'_, T>,
     walls: &WallState<T>,
 ) -> Forces<T> {
     match physics.dim {
-        2 => evaluate_d::<T, R, 2>(
-            physics,
-            rule,
-            nl,
-            state,
-            DensityFrom::Summation,
-            Some(walls),
-            true,
-        ),
-        _ => evaluate_d::<T, R, 3>(
-            physics,
-            rule,
-            nl,
-            state,
-            DensityFrom::Summation,
-            Some(walls),
-            true,
-        ),
+        2 => evaluate_d::<T, R, 2>(physics, rule, nl, state, from, Some(walls), true),
+        _ => evaluate_d::<T, R, 3>(physics, rule, nl, state, from, Some(walls), true),
     }
 }
 
@@ -434,9 +419,11 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
 }
 
 /// Eq. (10) `rho_i = sum_j m_j W_ij`, or with `previous` eq. (11), divided by
-/// `sum_j V_j W_ij`; the self term included. A wall neighbour (`j >= first`) counts with
-/// particle `i`'s own mass, as in Adami, Hu & Adams (2012), `rho_i = m_i sum_j W_ij`: the
-/// wall then reads as fluid of `i`'s density (the same sum where all masses are equal).
+/// `sum_j V_j W_ij`; the self term included. In eq. (10) a wall neighbour (`j >= first`)
+/// counts with particle `i`'s own mass, as in Adami, Hu & Adams (2012),
+/// `rho_i = m_i sum_j W_ij`: the wall then reads as fluid of `i`'s density (the same sum
+/// where all masses are equal). Eq. (11) leaves wall neighbours out: it is normalised, so
+/// it needs no full support.
 fn density<T: Real, R: PairRule<T>, const D: usize>(
     rule: &R,
     nl: &NeighborList,
@@ -454,6 +441,9 @@ fn density<T: Real, R: PairRule<T>, const D: usize>(
             let mut den = vol(i) * own.w0;
             for &j in nl.senders_of(i) {
                 let j = j as usize;
+                if previous.is_some() && j >= first {
+                    continue;
+                }
                 let k = rule.kernel(i, j);
                 let (_, r2) = pairs.offset(i, j);
                 if r2 < k.support2 {
@@ -842,7 +832,8 @@ pub fn summation_density<T: Real, R: PairRule<T>>(
 }
 
 /// Eq. (11) alone, `rho_i = sum_j m_j W_ij / sum_j V_j W_ij` with the volumes
-/// `V_j = m_j / rho_j` of `rho`.
+/// `V_j = m_j / rho_j` of `rho`, over the fluid particles `..first` (the particles from
+/// `first` on are walls, left out of the sums and returned as they were in `rho`).
 ///
 /// # Panics
 /// If `rho` does not have one value per particle.
@@ -852,6 +843,7 @@ pub fn normalised_density<T: Real, R: PairRule<T>>(
     nl: &NeighborList,
     state: State<'_, T>,
     rho: &[T],
+    first: usize,
 ) -> Vec<T> {
     fn run<T: Real, R: PairRule<T>, const D: usize>(
         physics: &Physics,
@@ -859,14 +851,17 @@ pub fn normalised_density<T: Real, R: PairRule<T>>(
         nl: &NeighborList,
         state: State<'_, T>,
         rho: &[T],
+        first: usize,
     ) -> Vec<T> {
         let pairs = Pairs::<T, D>::of(physics, state.positions);
-        density::<T, R, D>(rule, nl, &pairs, state.mass, Some(rho), state.mass.len())
+        let mut out = density::<T, R, D>(rule, nl, &pairs, state.mass, Some(rho), first);
+        out[first..].copy_from_slice(&rho[first..]);
+        out
     }
     assert_eq!(rho.len(), state.mass.len(), "one density per particle");
     match physics.dim {
-        2 => run::<T, R, 2>(physics, rule, nl, state, rho),
-        _ => run::<T, R, 3>(physics, rule, nl, state, rho),
+        2 => run::<T, R, 2>(physics, rule, nl, state, rho, first),
+        _ => run::<T, R, 3>(physics, rule, nl, state, rho, first),
     }
 }
 

@@ -174,6 +174,21 @@ impl Wall {
         }
     }
 
+    /// Whether the point `x` lies in the body or within `margin` of it (false for a side).
+    pub fn within(&self, x: &[f64], margin: f64) -> bool {
+        match self {
+            Wall::Side { .. } => false,
+            Wall::Disc { centre, radius, .. } => {
+                let r2: f64 = x.iter().zip(centre).map(|(a, c)| (a - c) * (a - c)).sum();
+                r2 < (radius + margin) * (radius + margin)
+            }
+            Wall::Block { lo, hi, .. } => x
+                .iter()
+                .zip(lo.iter().zip(hi))
+                .all(|(c, (l, h))| *c >= l - margin && *c < h + margin),
+        }
+    }
+
     /// How deep under the surface of a body the point `x` lies (0 at the surface, positive
     /// inside), `None` for a side or a point outside: for a disc `R - |x - c|`, for a block
     /// the distance to its nearest face.
@@ -274,6 +289,47 @@ pub struct MultiResolution {
 
 fn default_every() -> u64 {
     1
+}
+
+impl MultiResolution {
+    /// A body's wall particles sit on the fine lattice and its neighbourhood is fine: every
+    /// fine lattice site within `3 dx` of a body lies in the fine region at the start.
+    fn bodies_in_fine_particles(
+        scene: &Scene,
+        region: &mrflow_multires::Region,
+    ) -> Result<(), Invalid> {
+        let bodies: Vec<(usize, &Wall)> = (scene.walls.iter().enumerate())
+            .filter(|(_, w)| !matches!(w, Wall::Side { .. }))
+            .collect();
+        if bodies.is_empty() {
+            return Ok(());
+        }
+        let dim = scene.dim();
+        let counts = scene.lattice_counts();
+        let margin = 3.0 * scene.dx;
+        let mut x = vec![0.0; dim];
+        for site in 0..counts.iter().product::<usize>() {
+            let mut rem = site;
+            for (xk, &c) in x.iter_mut().zip(&counts) {
+                *xk = ((rem % c) as f64 + 0.5) * scene.dx;
+                rem /= c;
+            }
+            for &(k, w) in &bodies {
+                if w.within(&x, margin) && region.depth(&x, 0.0) <= 0.0 {
+                    return Err(Invalid::new(
+                        "fine_region",
+                        format!("walls[{k}]"),
+                        format!(
+                            "a body in a dual-resolution scene must lie inside the fine \
+                             region with 3 dx ({margin}) to spare; the site {x:?} beside \
+                             it is coarse"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 fn default_density_reinit() -> u64 {
@@ -773,12 +829,6 @@ impl Scene {
             "present",
             "adjusts a constant body force: give body_force: {kind: constant, acceleration: \
              [..]} (its component along the axis is the starting guess)",
-        )?;
-        Invalid::check(
-            self.multi_resolution.is_none(),
-            "flow_control",
-            "present",
-            "dual-resolution scenes have no flow controller (for now)",
         )
     }
 
@@ -884,12 +934,6 @@ impl Scene {
         if self.walls.is_empty() {
             return Ok(());
         }
-        Invalid::check(
-            self.multi_resolution.is_none(),
-            "walls",
-            format!("{} walls", self.walls.len()),
-            "dual-resolution scenes have no walls (for now)",
-        )?;
         Invalid::check(
             !matches!(self.start, Some(Start::Relaxed { .. })),
             "start.kind",
@@ -1090,14 +1134,15 @@ impl MultiResolution {
         let geometry = scene
             .geometry()
             .map_err(|e| Invalid::new("fine_region", "", e.to_string()))?;
-        mrflow_multires::Region::new(self.fine_region.clone(), geometry, "fine_region").map_err(
-            |e| match e {
-                mrflow_multires::MultiresError::Region { key, value, reason } => {
-                    Invalid::new(key, value, reason)
-                }
-                other => Invalid::new("fine_region", "", other.to_string()),
-            },
-        )?;
+        let region =
+            mrflow_multires::Region::new(self.fine_region.clone(), geometry, "fine_region")
+                .map_err(|e| match e {
+                    mrflow_multires::MultiresError::Region { key, value, reason } => {
+                        Invalid::new(key, value, reason)
+                    }
+                    other => Invalid::new("fine_region", "", other.to_string()),
+                })?;
+        Self::bodies_in_fine_particles(scene, &region)?;
         Invalid::check(self.every >= 1, "every", self.every, "must be at least 1")?;
         Invalid::check(
             self.density_reinit >= 1,

@@ -283,13 +283,12 @@ impl Simulation {
     /// When the engine's velocities cannot be read.
     pub fn mean_velocity(&self, axis: usize) -> Result<f64, SphError> {
         let v = self.engine.velocities()?;
-        let dim = self.physics.dim;
-        let (mut p, mut m) = (0.0, 0.0);
-        for (k, &mk) in self.mass.iter().enumerate() {
-            p += mk * v[k * dim + axis];
-            m += mk;
-        }
-        Ok(p / m)
+        Ok(solver::mean_velocity(
+            &self.mass,
+            &v,
+            self.physics.dim,
+            axis,
+        ))
     }
 
     /// The body force's current component along the flow controller's axis (the scene's
@@ -305,18 +304,17 @@ impl Simulation {
     /// The flow controller's body force for the next step of length `dt` (see
     /// [`crate::scene::FlowControl`]), set on the engine.
     fn control_flow(&mut self, dt: f64) -> Result<(), SphError> {
-        let Some(fc) = self.scene.flow_control.clone() else {
+        let mut integral = self.flow_integral;
+        let force = solver::controlled_body_force(
+            &self.scene,
+            |axis| self.mean_velocity(axis),
+            &mut integral,
+            dt,
+        )?;
+        self.flow_integral = integral;
+        if force.is_none() {
             return Ok(());
-        };
-        let Some(BodyForce::Constant { acceleration }) = &self.scene.body_force else {
-            return Ok(());
-        };
-        let error = fc.mean_velocity - self.mean_velocity(fc.axis)?;
-        self.flow_integral += error * dt;
-        let tau = fc.time_scale;
-        let mut g = acceleration.clone();
-        g[fc.axis] += 2.0 * error / tau + self.flow_integral / (tau * tau);
-        let force = Some(BodyForce::Constant { acceleration: g });
+        }
         self.engine.set_body_force(force.clone());
         self.physics.body_force = force;
         Ok(())

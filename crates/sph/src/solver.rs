@@ -235,6 +235,45 @@ pub(crate) fn choose_dt(
 }
 
 /// The first particle (in array order) with a non-finite position or velocity.
+/// The flow controller's body force for the next step of length `dt`
+/// ([`crate::scene::FlowControl`]): the scene's constant body force plus
+/// `(2/tau) e + (1/tau^2) int e dt` along the controller's axis, `e` the target mean
+/// velocity less `mean(axis)`, the integral accumulated in `integral`. `None` without a
+/// controller or a constant body force.
+///
+/// # Errors
+/// Whatever `mean` returns.
+pub(crate) fn controlled_body_force(
+    scene: &Scene,
+    mean: impl FnOnce(usize) -> Result<f64, SphError>,
+    integral: &mut f64,
+    dt: f64,
+) -> Result<Option<mrflow_graphs::BodyForce>, SphError> {
+    use mrflow_graphs::BodyForce;
+    let Some(fc) = &scene.flow_control else {
+        return Ok(None);
+    };
+    let Some(BodyForce::Constant { acceleration }) = &scene.body_force else {
+        return Ok(None);
+    };
+    let error = fc.mean_velocity - mean(fc.axis)?;
+    *integral += error * dt;
+    let tau = fc.time_scale;
+    let mut g = acceleration.clone();
+    g[fc.axis] += 2.0 * error / tau + *integral / (tau * tau);
+    Ok(Some(BodyForce::Constant { acceleration: g }))
+}
+
+/// The mass-weighted mean of velocity component `axis` (`vel` is `[n * dim]`).
+pub(crate) fn mean_velocity(mass: &[f64], vel: &[f64], dim: usize, axis: usize) -> f64 {
+    let (mut p, mut m) = (0.0, 0.0);
+    for (k, &mk) in mass.iter().enumerate() {
+        p += mk * vel[k * dim + axis];
+        m += mk;
+    }
+    p / m
+}
+
 pub(crate) fn first_non_finite(
     pos: &[f64],
     vel: &[f64],

@@ -124,10 +124,19 @@ impl WallParticles {
 }
 
 /// Wall layers behind each wall: `ceil(3h / dx)`, so that a fluid particle at the wall
-/// sees a full kernel support (3 for `h = dx`).
+/// sees a full kernel support (3 for `h = dx`). In dual resolution the wall particles are
+/// fine and a coarse particle meets them with the pair's `h_ij = 1.5 h`:
+/// `ceil(4.5 h / dx)` (5 for `h = dx`).
 pub fn layers(scene: &Scene) -> usize {
+    let reach = if scene.multi_resolution.is_some() {
+        1.5
+    } else {
+        1.0
+    };
     // the small tolerance keeps 3h = 3 dx at three layers despite rounding
-    ((SUPPORT * scene.h() / scene.dx) - 1e-9).ceil().max(1.0) as usize
+    ((reach * SUPPORT * scene.h() / scene.dx) - 1e-9)
+        .ceil()
+        .max(1.0) as usize
 }
 
 /// Lattice index range `[lo, hi)` per axis of the fluid box extended by `n` cells behind

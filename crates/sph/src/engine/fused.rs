@@ -121,7 +121,14 @@ impl<T: Real> Engine for FusedEngine<T> {
                     velocities: &self.vel,
                     mass: &self.mass,
                 };
-                forces::evaluate_measuring_walls(&self.physics, &self.rule, nl, state, walls)
+                forces::evaluate_measuring_walls(
+                    &self.physics,
+                    &self.rule,
+                    nl,
+                    state,
+                    forces::DensityFrom::Summation,
+                    walls,
+                )
             }
             None => self.rates(nl, &self.pos, &self.vel),
         };
