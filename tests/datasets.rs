@@ -130,6 +130,15 @@ fn a_dual_resolution_run_writes_node_slots_with_per_frame_mass_and_type() {
     }
     // particles split and merged between the first and the last frame
     assert_ne!(kind[..n], kind[(t - 1) * n..]);
+    // with walls, coarse fluid (type 1) and solid walls (LagrangeBench's 1) would share a
+    // type: refused before any work, naming the scene
+    let walled = common::scene("cylinder2d_dual", &["dx=0.04", "t_end=0.01"]);
+    let refused = common::temp_dir("dual-walled-dataset");
+    let e = run_scene(&walled, &RunOptions::new(&refused, &dev))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cylinder2d_dual") && e.contains("walls"), "{e}");
+    assert!(!refused.join(METADATA).exists());
     let pictures = dataset_pictures(&dir).unwrap();
     assert!(pictures.iter().all(|p| common::is_png(p)), "{pictures:?}");
     // stopped after some steps and resumed (twice), the dataset is bit for bit the same

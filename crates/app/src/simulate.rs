@@ -214,6 +214,14 @@ fn frame_ref(f: &Frame) -> FrameRef<'_> {
 
 /// The solver and the dataset of a fresh or a resumed run.
 fn open(scene: &Scene, opts: &RunOptions) -> Result<(Box<dyn Solver>, Sink)> {
+    if scene.multi_resolution.is_some() && !scene.walls.is_empty() {
+        bail!(
+            "scene `{}`: a dual-resolution dataset with walls cannot be written yet (its \
+             coarse particles' type, 1, is LagrangeBench's solid wall); run it with \
+             `validate` or `tradeoff`, or write the single-resolution scene",
+            scene.name
+        );
+    }
     if opts.resume {
         let meta = Metadata::read(opts.out)?;
         if meta.scene != serde_json::to_value(scene)? {

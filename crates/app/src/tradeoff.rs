@@ -383,16 +383,17 @@ pub struct WakeTradeRun {
 pub struct WakeScenes<'a> {
     /// Single resolution (`cylinder2d.yaml`), run at the dual scene's `dx` and twice it.
     pub single: &'a Scene,
-    /// Dual resolution (`cylinder2d_dual.yaml`).
-    pub dual: &'a Scene,
+    /// Dual-resolution set-ups (`cylinder2d_dual.yaml`, ...), all at one fine `dx`.
+    pub dual: &'a [Scene],
 }
 
-/// Runs the cylinder wake fine only (the dual scene's `dx` and time step), coarse only
-/// (twice the spacing, twice the step where eq. 17 allows it) and at dual resolution to
-/// `t_end`, and compares the last two with the first from `average_from` on.
+/// Runs the cylinder wake fine only (the dual scenes' `dx` and time step), coarse only
+/// (twice the spacing, twice the step where eq. 17 allows it) and each dual-resolution
+/// set-up to `t_end`, and compares them with the fine-only run from `average_from` on.
 ///
 /// # Errors
-/// A scene that is not a cylinder wake, a solver failure.
+/// No dual scene, dual scenes of different `dx`, a scene that is not a cylinder wake, a
+/// solver failure.
 pub fn run_wake_tradeoff(
     scenes: &WakeScenes<'_>,
     t_end: f64,
@@ -400,24 +401,39 @@ pub fn run_wake_tradeoff(
     device: &Device,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<WakeTradeRun>> {
-    let dx = scenes.dual.dx;
+    let first = scenes
+        .dual
+        .first()
+        .context("no dual-resolution scene given")?;
+    let dx = first.dx;
+    if let Some(s) = scenes.dual.iter().find(|s| s.dx != dx) {
+        bail!(
+            "the dual scenes differ in dx: `{}` has {}, `{}` {dx}",
+            s.name,
+            s.dx,
+            first.name
+        );
+    }
     let mut single = scenes.single.clone();
-    single.dt = scenes.dual.dt;
+    single.dt = first.dt;
     let mut coarse = scenes.single.clone();
-    coarse.dt = scenes.dual.dt.map(|dt| 2.0 * dt);
+    coarse.dt = first.dt.map(|dt| 2.0 * dt);
+    let mut runs: Vec<(String, &Scene, f64)> = scenes
+        .dual
+        .iter()
+        .map(|s| (format!("dual, {}", s.name), s, dx))
+        .collect();
+    // the dual runs first: a failure shows before the long fine-only run
+    runs.push(("fine only".into(), &single, dx));
+    runs.push(("coarse only".into(), &coarse, 2.0 * dx));
     let mut wakes = Vec::new();
-    // the dual run first: a failure shows before the long fine-only run
-    for (label, scene, spacing) in [
-        ("dual", scenes.dual, dx),
-        ("fine only", &single, dx),
-        ("coarse only", &coarse, 2.0 * dx),
-    ] {
+    for (label, scene, spacing) in runs {
         let mut r = validate_cylinder(scene, &[spacing], t_end, average_from, device, |m| {
             progress(&format!("{label}: {m}"))
         })?;
         wakes.push((label, r.remove(0)));
     }
-    wakes.rotate_left(1);
+    wakes.rotate_left(scenes.dual.len());
     let fine = wakes[0].1.clone();
     let fine_cost = fine.wall_s / t_end;
     Ok(wakes
@@ -425,7 +441,7 @@ pub fn run_wake_tradeoff(
         .map(|(label, w)| {
             let (mean_u_error, rms_v_error) = w.profile.distance(&fine.profile);
             WakeTradeRun {
-                label: label.into(),
+                label,
                 wall_per_time: w.wall_s / t_end,
                 cost: w.wall_s / t_end / fine_cost,
                 drag_error: (w.drag_mean - fine.drag_mean).abs() / fine.drag_mean.abs(),

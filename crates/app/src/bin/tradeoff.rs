@@ -53,9 +53,13 @@ struct Args {
     /// Wake: single-resolution scene.
     #[arg(long, default_value = "configs/scenes/cylinder2d.yaml")]
     wake_single: PathBuf,
-    /// Wake: dual-resolution scene.
-    #[arg(long, default_value = "configs/scenes/cylinder2d_dual.yaml")]
-    wake_dual: PathBuf,
+    /// Wake: dual-resolution scenes (comma-separated).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "configs/scenes/cylinder2d_dual.yaml,configs/scenes/cylinder2d_dual_band.yaml"
+    )]
+    wake_dual: Vec<PathBuf>,
     /// Wake: end of the runs.
     #[arg(long, default_value_t = 12.0)]
     t_end: f64,
@@ -116,7 +120,9 @@ fn main() -> Result<()> {
         }
         Case::Wake => {
             let single = Scene::load(&args.wake_single, &[])?;
-            let dual = Scene::load(&args.wake_dual, &args.overrides)?;
+            let dual = (args.wake_dual.iter())
+                .map(|p| Scene::load(p, &args.overrides))
+                .collect::<Result<Vec<_>, _>>()?;
             let scenes = WakeScenes {
                 single: &single,
                 dual: &dual,
