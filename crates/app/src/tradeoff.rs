@@ -369,12 +369,16 @@ pub struct WakeTradeRun {
     pub cost: f64,
     /// `|C_D - C_D,fine| / C_D,fine` of the mean drag.
     pub drag_error: f64,
-    /// `|St - St_fine| / St_fine`; `None` where either run did not shed.
+    /// `|St - St_fine| / St_fine` of the periodogram's Strouhal numbers.
     pub strouhal_error: Option<f64>,
     /// Relative L2 distance of the wake's mean `u_x` profile from the fine-only run's.
     pub mean_u_error: f64,
     /// The same of the `u_y` fluctuation's profile.
     pub rms_v_error: f64,
+    /// The drag, mean `u_x` and `u_y` fluctuation errors against the dual solver's
+    /// all-fine run instead (the same particles as fine only, the dual solver's density),
+    /// when one was given.
+    pub vs_dual_all_fine: Option<(f64, f64, f64)>,
     /// The run's drag, lift, Strouhal number and profile.
     pub wake: WakeResult,
 }
@@ -385,6 +389,10 @@ pub struct WakeScenes<'a> {
     pub single: &'a Scene,
     /// Dual-resolution set-ups (`cylinder2d_dual.yaml`, ...), all at one fine `dx`.
     pub dual: &'a [Scene],
+    /// The dual solver with everything fine (`cylinder2d_dual_allfine.yaml`), the second
+    /// reference: it separates what the resolution changes from what the dual solver's
+    /// density does.
+    pub dual_all_fine: Option<&'a Scene>,
 }
 
 /// Runs the cylinder wake fine only (the dual scenes' `dx` and time step), coarse only
@@ -421,8 +429,10 @@ pub fn run_wake_tradeoff(
     let mut runs: Vec<(String, &Scene, f64)> = scenes
         .dual
         .iter()
+        .chain(scenes.dual_all_fine)
         .map(|s| (format!("dual, {}", s.name), s, dx))
         .collect();
+    let duals = runs.len();
     // the dual runs first: a failure shows before the long fine-only run
     runs.push(("fine only".into(), &single, dx));
     runs.push(("coarse only".into(), &coarse, 2.0 * dx));
@@ -433,8 +443,11 @@ pub fn run_wake_tradeoff(
         })?;
         wakes.push((label, r.remove(0)));
     }
-    wakes.rotate_left(scenes.dual.len());
+    wakes.rotate_left(duals);
     let fine = wakes[0].1.clone();
+    let all_fine = scenes
+        .dual_all_fine
+        .map(|_| wakes[wakes.len() - 1].1.clone());
     let fine_cost = fine.wall_s / t_end;
     Ok(wakes
         .into_iter()
@@ -446,11 +459,15 @@ pub fn run_wake_tradeoff(
                 cost: w.wall_s / t_end / fine_cost,
                 drag_error: (w.drag_mean - fine.drag_mean).abs() / fine.drag_mean.abs(),
                 strouhal_error: w
-                    .strouhal
-                    .zip(fine.strouhal)
+                    .strouhal_spectral
+                    .zip(fine.strouhal_spectral)
                     .map(|(a, b)| (a - b).abs() / b),
                 mean_u_error,
                 rms_v_error,
+                vs_dual_all_fine: all_fine.as_ref().map(|a| {
+                    let (u, v) = w.profile.distance(&a.profile);
+                    ((w.drag_mean - a.drag_mean).abs() / a.drag_mean.abs(), u, v)
+                }),
                 wake: w,
             }
         })
@@ -461,18 +478,19 @@ pub fn run_wake_tradeoff(
 pub fn wake_markdown(runs: &[WakeTradeRun]) -> String {
     let mut s = String::from(
         "| run | particles | dt | wall s per time unit | cost vs fine only | mean C_D (error) | \
-         St (error) | max C_L | wake mean u_x error | wake u_y rms error | splits | merges |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         St (error) | max C_L | wake mean u_x error | wake u_y rms error | vs dual all fine: \
+         C_D, mean u_x, u_y rms | splits | merges |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in runs {
         let w = &r.wake;
-        let st = match (w.strouhal, r.strouhal_error) {
+        let st = match (w.strouhal_spectral, r.strouhal_error) {
             (Some(st), Some(e)) => format!("{st:.3} ({:.1}%)", 100.0 * e),
             (Some(st), None) => format!("{st:.3}"),
             _ => "no shedding".into(),
         };
         s += &format!(
-            "| {} | {} | {:.2e} | {:.1} | {:.2} | {:.3} ({:.1}%) | {} | {:.2} | {:.1}% | {:.1}% | {} | {} |\n",
+            "| {} | {} | {:.2e} | {:.1} | {:.2} | {:.3} ({:.1}%) | {} | {:.2} | {:.1}% | {:.1}% | {} | {} | {} |\n",
             r.label,
             w.n,
             w.dt,
@@ -484,6 +502,12 @@ pub fn wake_markdown(runs: &[WakeTradeRun]) -> String {
             w.lift_max,
             100.0 * r.mean_u_error,
             100.0 * r.rms_v_error,
+            r.vs_dual_all_fine.map_or("".into(), |(d, u, v)| format!(
+                "{:.1}%, {:.1}%, {:.1}%",
+                100.0 * d,
+                100.0 * u,
+                100.0 * v
+            )),
             w.splits,
             w.merges
         );

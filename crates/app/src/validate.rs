@@ -576,6 +576,10 @@ pub struct WakeResult {
     pub strouhal: Option<f64>,
     /// Shedding periods counted.
     pub periods: usize,
+    /// Strouhal number from the peak of the filtered lift's periodogram from
+    /// `average_from` on (Hann window, frequencies 0.05 to 5 in steps of 0.001): where the
+    /// lift's oscillation is small, noise adds crossings and `strouhal` overcounts.
+    pub strouhal_spectral: Option<f64>,
     /// The mean body force from `average_from` on.
     pub body_force_mean: f64,
     /// Schaefer & Turek's 2D-2 figures, the nearest published case.
@@ -888,6 +892,9 @@ pub fn validate_cylinder(
             }
         }
         let periods = crossings.len().saturating_sub(1);
+        let times: Vec<f64> = late_f.iter().map(|h| h.0).collect();
+        let lift: Vec<f64> = late_f.iter().map(|h| h.2 - lift_mean).collect();
+        let strouhal_spectral = dominant_frequency(&times, &lift).map(|f| f * diameter / u);
         let strouhal = (periods >= 1).then(|| {
             let f = periods as f64 / (crossings[periods] - crossings[0]);
             f * diameter / u
@@ -907,6 +914,7 @@ pub fn validate_cylinder(
             lift_max,
             strouhal,
             periods,
+            strouhal_spectral,
             body_force_mean: late.iter().map(|h| h.4).sum::<f64>() / count,
             reference: SCHAEFER_TUREK_2D2,
             history,
@@ -919,6 +927,33 @@ pub fn validate_cylinder(
         });
     }
     Ok(results)
+}
+
+/// The frequency of the largest peak of the periodogram of `x` (sampled at `t`, evenly),
+/// Hann-windowed, over 0.05 to 5 in steps of 0.001; `None` with fewer than 16 samples.
+pub fn dominant_frequency(t: &[f64], x: &[f64]) -> Option<f64> {
+    let n = x.len();
+    if n < 16 || t.len() != n {
+        return None;
+    }
+    let hann =
+        |k: usize| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / (n - 1) as f64).cos();
+    let mut best = (0.0, f64::NEG_INFINITY);
+    for step in 50..=5000 {
+        let f = step as f64 * 1e-3;
+        let w = 2.0 * std::f64::consts::PI * f;
+        let (mut c, mut s) = (0.0, 0.0);
+        for k in 0..n {
+            let a = hann(k) * x[k];
+            c += a * (w * t[k]).cos();
+            s += a * (w * t[k]).sin();
+        }
+        let power = c * c + s * s;
+        if power > best.1 {
+            best = (f, power);
+        }
+    }
+    Some(best.0)
 }
 
 /// Writes the drag and lift coefficients against time (`cylinder_forces.png`).

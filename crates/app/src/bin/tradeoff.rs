@@ -60,6 +60,9 @@ struct Args {
         default_value = "configs/scenes/cylinder2d_dual.yaml,configs/scenes/cylinder2d_dual_band.yaml"
     )]
     wake_dual: Vec<PathBuf>,
+    /// Wake: the dual solver with everything fine, the second reference ("" for none).
+    #[arg(long, default_value = "configs/scenes/cylinder2d_dual_allfine.yaml")]
+    wake_dual_all_fine: PathBuf,
     /// Wake: end of the runs.
     #[arg(long, default_value_t = 12.0)]
     t_end: f64,
@@ -123,9 +126,13 @@ fn main() -> Result<()> {
             let dual = (args.wake_dual.iter())
                 .map(|p| Scene::load(p, &args.overrides))
                 .collect::<Result<Vec<_>, _>>()?;
+            let all_fine = (!args.wake_dual_all_fine.as_os_str().is_empty())
+                .then(|| Scene::load(&args.wake_dual_all_fine, &args.overrides))
+                .transpose()?;
             let scenes = WakeScenes {
                 single: &single,
                 dual: &dual,
+                dual_all_fine: all_fine.as_ref(),
             };
             let runs = run_wake_tradeoff(&scenes, args.t_end, args.average_from, &device, |m| {
                 tracing::info!("{m}")
