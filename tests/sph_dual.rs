@@ -647,3 +647,50 @@ fn the_cylinder_wake_runs_at_dual_resolution_and_restores_bit_for_bit() {
     .to_string();
     assert!(e.contains("walls[2]") && e.contains("fine region"), "{e}");
 }
+
+#[test]
+fn the_taylor_green_vortex_decays_alike_on_both_solvers() {
+    // all fine, the dual solver differs from the single-resolution one in its density
+    // (the continuity equation reset by eq. 11, against summation): on the vortex, which
+    // needs the pressure, both decay the kinetic energy at the analytic rate alike
+    use mrflow_sph::analytic::taylor_green_kinetic_energy;
+    let dev = common::cpu();
+    let mut single_scene = common::scene("tgv2d", &["dx=0.025", "t_end=0.5"]);
+    single_scene.t_end = 0.5;
+    let dual_scene = common::scene(
+        "tgv2d",
+        &[
+            "dx=0.025",
+            "t_end=0.5",
+            "multi_resolution={fine_region: [{kind: band, axis: 1, lo: 0.0, hi: 1.0}], density_reinit: 1000000}",
+        ],
+    );
+    let energy = |p: &mrflow_sph::Particles| {
+        let m: f64 = p.mass.iter().sum();
+        let e: f64 = (p.mass.iter().zip(p.velocities.chunks_exact(2)))
+            .map(|(m, v)| 0.5 * m * (v[0] * v[0] + v[1] * v[1]))
+            .sum();
+        e / m
+    };
+    let exact = taylor_green_kinetic_energy(0.5, 1.0, single_scene.kinematic_viscosity());
+    let mut single = Simulation::new(&single_scene, &dev).unwrap();
+    while !single.finished() {
+        single.advance().unwrap();
+    }
+    let mut dual = DualSimulation::new(&dual_scene, &dev).unwrap();
+    while dual.time < 0.5 - 1e-12 {
+        dual.advance().unwrap();
+    }
+    let e_single = energy(&single.particles().unwrap()) / exact - 1.0;
+    let e_dual = energy(&dual.state().particles) / exact - 1.0;
+    eprintln!(
+        "Taylor-Green, dx = 0.025, t = 0.5: kinetic energy {:+.3}% (summation) and {:+.3}% \
+         (continuity, reset by eq. 11) off the analytic decay",
+        100.0 * e_single,
+        100.0 * e_dual
+    );
+    assert!(
+        e_single.abs() < 0.06 && e_dual.abs() < 0.06,
+        "{e_single} {e_dual}"
+    );
+}

@@ -1724,6 +1724,25 @@ impl Validation {
 mod tests {
     use super::*;
 
+    /// The periodogram's peak finds a sinusoid's frequency to the grid step through noise
+    /// that adds zero crossings, and the larger of two tones.
+    #[test]
+    fn the_dominant_frequency_is_the_largest_tone() {
+        let t: Vec<f64> = (0..2400).map(|k| 6.0 + 0.0025 * k as f64).collect();
+        let tone = |f: f64, a: f64, x: f64| a * (2.0 * std::f64::consts::PI * f * x).sin();
+        let x: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(k, &x)| {
+                let noise = 0.3 * ((k as f64 * 12.9898).sin() * 43758.5453).fract();
+                tone(1.337, 1.0, x) + tone(3.1, 0.4, x) + noise
+            })
+            .collect();
+        let f = dominant_frequency(&t, &x).unwrap();
+        assert!((f - 1.337).abs() <= 0.0015, "{f}");
+        assert_eq!(dominant_frequency(&t[..10], &x[..10]), None);
+    }
+
     /// A jittered RPF lattice with every particle at the analytic velocity of time `t`,
     /// scaled by `scale`.
     fn exact(t: f64, scale: f64) -> (Particles, Scene) {
