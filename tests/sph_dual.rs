@@ -652,7 +652,9 @@ fn the_cylinder_wake_runs_at_dual_resolution_and_restores_bit_for_bit() {
 fn the_taylor_green_vortex_decays_alike_on_both_solvers() {
     // all fine, the dual solver differs from the single-resolution one in its density
     // (the continuity equation reset by eq. 11, against summation): on the vortex, which
-    // needs the pressure, both decay the kinetic energy at the analytic rate alike
+    // needs the pressure, both decay the kinetic energy near the analytic rate. Measured
+    // at t = 0.5: +1.12% (summation keeps some particle noise's energy) and -1.50%
+    // (continuity decays a little faster; -1.85% without the resets)
     use mrflow_sph::analytic::taylor_green_kinetic_energy;
     let dev = common::cpu();
     let mut single_scene = common::scene("tgv2d", &["dx=0.025", "t_end=0.5"]);
@@ -662,7 +664,7 @@ fn the_taylor_green_vortex_decays_alike_on_both_solvers() {
         &[
             "dx=0.025",
             "t_end=0.5",
-            "multi_resolution={fine_region: [{kind: band, axis: 1, lo: 0.0, hi: 1.0}], density_reinit: 1000000}",
+            "multi_resolution={fine_region: [{kind: band, axis: 1, lo: 0.0, hi: 1.0}]}",
         ],
     );
     let energy = |p: &mrflow_sph::Particles| {
@@ -690,7 +692,7 @@ fn the_taylor_green_vortex_decays_alike_on_both_solvers() {
         100.0 * e_dual
     );
     assert!(
-        e_single.abs() < 0.06 && e_dual.abs() < 0.06,
+        e_single.abs() < 0.03 && e_dual.abs() < 0.03,
         "{e_single} {e_dual}"
     );
 }
