@@ -379,6 +379,8 @@ pub struct WakeTradeRun {
     /// all-fine run instead (the same particles as fine only, the dual solver's density),
     /// when one was given.
     pub vs_dual_all_fine: Option<(f64, f64, f64)>,
+    /// This run's cost over the dual solver's all-fine run's, when one was given.
+    pub cost_vs_dual_all_fine: Option<f64>,
     /// The run's drag, lift, Strouhal number and profile.
     pub wake: WakeResult,
 }
@@ -391,7 +393,8 @@ pub struct WakeScenes<'a> {
     pub dual: &'a [Scene],
     /// The dual solver with everything fine (`cylinder2d_dual_allfine.yaml`), the second
     /// reference: it separates what the resolution changes from what the dual solver's
-    /// density does.
+    /// density does. It also runs at twice the spacing and step: coarse only on the dual
+    /// solver's density.
     pub dual_all_fine: Option<&'a Scene>,
 }
 
@@ -429,9 +432,21 @@ pub fn run_wake_tradeoff(
     let mut runs: Vec<(String, &Scene, f64)> = scenes
         .dual
         .iter()
-        .chain(scenes.dual_all_fine)
         .map(|s| (format!("dual, {}", s.name), s, dx))
         .collect();
+    let coarse_all = scenes.dual_all_fine.map(|s| {
+        let mut c = s.clone();
+        c.dt = s.dt.map(|dt| 2.0 * dt);
+        c
+    });
+    if let (Some(fine), Some(coarse)) = (scenes.dual_all_fine, &coarse_all) {
+        runs.push((
+            format!("dual solver, all at 2 dx ({})", fine.name),
+            coarse,
+            2.0 * dx,
+        ));
+        runs.push((format!("dual, {}", fine.name), fine, dx));
+    }
     let duals = runs.len();
     // the dual runs first: a failure shows before the long fine-only run
     runs.push(("fine only".into(), &single, dx));
@@ -448,6 +463,7 @@ pub fn run_wake_tradeoff(
     let all_fine = scenes
         .dual_all_fine
         .map(|_| wakes[wakes.len() - 1].1.clone());
+    let all_fine_cost = all_fine.as_ref().map(|a| a.wall_s / t_end);
     let fine_cost = fine.wall_s / t_end;
     Ok(wakes
         .into_iter()
@@ -464,6 +480,7 @@ pub fn run_wake_tradeoff(
                     .map(|(a, b)| (a - b).abs() / b),
                 mean_u_error,
                 rms_v_error,
+                cost_vs_dual_all_fine: all_fine_cost.map(|c| w.wall_s / t_end / c),
                 vs_dual_all_fine: all_fine.as_ref().map(|a| {
                     let (u, v) = w.profile.distance(&a.profile);
                     ((w.drag_mean - a.drag_mean).abs() / a.drag_mean.abs(), u, v)
@@ -479,7 +496,7 @@ pub fn wake_markdown(runs: &[WakeTradeRun]) -> String {
     let mut s = String::from(
         "| run | particles | dt | wall s per time unit | cost vs fine only | mean C_D (error) | \
          St (error) | max C_L | wake mean u_x error | wake u_y rms error | vs dual all fine: \
-         C_D, mean u_x, u_y rms | splits | merges |\n\
+         cost, C_D, mean u_x, u_y rms | splits | merges |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in runs {
@@ -502,12 +519,15 @@ pub fn wake_markdown(runs: &[WakeTradeRun]) -> String {
             w.lift_max,
             100.0 * r.mean_u_error,
             100.0 * r.rms_v_error,
-            r.vs_dual_all_fine.map_or("".into(), |(d, u, v)| format!(
-                "{:.1}%, {:.1}%, {:.1}%",
-                100.0 * d,
-                100.0 * u,
-                100.0 * v
-            )),
+            r.vs_dual_all_fine.zip(r.cost_vs_dual_all_fine).map_or(
+                "".into(),
+                |((d, u, v), c)| format!(
+                    "{c:.2}, {:.1}%, {:.1}%, {:.1}%",
+                    100.0 * d,
+                    100.0 * u,
+                    100.0 * v
+                )
+            ),
             w.splits,
             w.merges
         );

@@ -837,7 +837,7 @@ pub fn validate_cylinder(
         let mut sums = ProfileSums::new(station, WAKE_SLAB * diameter, s.box_size[1]);
         while sim.step() < steps {
             sim.advance()?;
-            if sim.step() % every == 0 {
+            if sim.step().is_multiple_of(every) {
                 let f = sim.wall_forces()?;
                 let (mean, g) = sim.control()?;
                 history.push((
@@ -848,10 +848,10 @@ pub fn validate_cylinder(
                     g,
                 ));
             }
-            if sim.step() % sample_every == 0 && sim.time() >= average_from - 1e-9 {
+            if sim.step().is_multiple_of(sample_every) && sim.time() >= average_from - 1e-9 {
                 sums.add(&sim.fluid()?);
             }
-            if sim.step() % (400 * every) == 0 {
+            if sim.step().is_multiple_of(400 * every) {
                 progress(&format!("cylinder wake dx = {dx}: t = {:.2}", sim.time()));
             }
         }
