@@ -594,6 +594,22 @@ impl DualSimulation {
         }
     }
 
+    /// Positions, velocities and densities of the live particles (`pos`, `vel`, `rho`)
+    /// followed by the walls' (at rest, `rho0` until their pass sets it).
+    fn with_walls_state<'a>(
+        &self,
+        pos: &'a [f64],
+        vel: &'a [f64],
+        rho: &'a [f64],
+    ) -> [Cow<'a, [f64]>; 3] {
+        let dim = self.scene.dim();
+        [
+            extend(pos, self.wall_positions()),
+            self.with_wall_values(vel, dim, 0.0),
+            self.with_wall_values(rho, 1, self.scene.fluid.density),
+        ]
+    }
+
     /// The force the fluid exerts on each wall of the scene, `[walls * dim]` (empty
     /// without walls), at the current state.
     pub fn wall_forces(&self) -> Vec<f64> {
@@ -602,9 +618,7 @@ impl DualSimulation {
         };
         let dim = self.scene.dim();
         let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
-        let x = extend(&self.live.pos, self.wall_positions());
-        let v = self.with_wall_values(&self.live.vel, dim, 0.0);
-        let rho = self.with_wall_values(&self.live.rho, 1, self.scene.fluid.density);
+        let [x, v, rho] = self.with_walls_state(&self.live.pos, &self.live.vel, &self.live.rho);
         let state = State {
             positions: &x,
             velocities: &v,
@@ -641,9 +655,7 @@ impl DualSimulation {
         let dim = self.scene.dim();
         let n = self.live.mass.len();
         let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
-        let x = extend(&self.live.pos, self.wall_positions());
-        let v = self.with_wall_values(&self.live.vel, dim, 0.0);
-        let rho = self.with_wall_values(&self.live.rho, 1, self.scene.fluid.density);
+        let [x, v, rho] = self.with_walls_state(&self.live.pos, &self.live.vel, &self.live.rho);
         let state = State {
             positions: &x,
             velocities: &v,
@@ -661,9 +673,7 @@ impl DualSimulation {
         let dim = self.scene.dim();
         let n = self.live.mass.len();
         let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
-        let x = extend(pos, self.wall_positions());
-        let v = self.with_wall_values(vel, dim, 0.0);
-        let rho = self.with_wall_values(rho, 1, self.scene.fluid.density);
+        let [x, v, rho] = self.with_walls_state(pos, vel, rho);
         let state = State {
             positions: &x,
             velocities: &v,
