@@ -120,11 +120,16 @@ fn at_spacing(scene: &Scene, dx: f64, max_speed: f64) -> (Scene, f64) {
 /// A simulation of `scene` (at its own spacing) with the fixed step `dt` to `t_end`, the
 /// changed scene checked as a file's would be.
 fn start_run(scene: &Scene, dt: f64, t_end: f64, device: &Device) -> Result<Simulation> {
+    Ok(Simulation::new(&with_run(scene, dt, t_end)?, device)?)
+}
+
+/// `scene` with the fixed step `dt` to `t_end`, checked as a file's would be.
+fn with_run(scene: &Scene, dt: f64, t_end: f64) -> Result<Scene> {
     let mut s = scene.clone();
     s.dt = Some(dt);
     s.t_end = t_end;
     s.revalidate(Path::new(&format!("{} (dx = {})", scene.name, scene.dx)))?;
-    Ok(Simulation::new(&s, device)?)
+    Ok(s)
 }
 
 /// Runs `scene` at spacing `dx` and returns the state at each of `times` (ascending).
@@ -819,11 +824,9 @@ pub fn validate_cylinder(
     let station = centre[0] + WAKE_STATION * diameter;
     let mut results = Vec::new();
     for &dx in dxs {
-        let (mut s, dt) = at_spacing(scene, dx, 2.0 * u);
+        let (s, dt) = at_spacing(scene, dx, 2.0 * u);
         let start = std::time::Instant::now();
-        s.dt = Some(dt);
-        s.t_end = t_end;
-        s.revalidate(Path::new(&format!("{} (dx = {})", scene.name, dx)))?;
+        let s = with_run(&s, dt, t_end)?;
         let dual = s.multi_resolution.is_some();
         let mut sim: Box<dyn WakeSolver> = if dual {
             Box::new(DualSimulation::new(&s, device)?)
@@ -936,15 +939,17 @@ pub fn dominant_frequency(t: &[f64], x: &[f64]) -> Option<f64> {
     if n < 16 || t.len() != n {
         return None;
     }
-    let hann =
-        |k: usize| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / (n - 1) as f64).cos();
+    let windowed: Vec<f64> = (x.iter().enumerate())
+        .map(|(k, &v)| {
+            v * (0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / (n - 1) as f64).cos())
+        })
+        .collect();
     let mut best = (0.0, f64::NEG_INFINITY);
     for step in 50..=5000 {
         let f = step as f64 * 1e-3;
         let w = 2.0 * std::f64::consts::PI * f;
         let (mut c, mut s) = (0.0, 0.0);
-        for k in 0..n {
-            let a = hann(k) * x[k];
+        for (k, &a) in windowed.iter().enumerate() {
             c += a * (w * t[k]).cos();
             s += a * (w * t[k]).sin();
         }

@@ -191,18 +191,11 @@ impl DualSimulation {
             physics.geometry.clone(),
             "multi_resolution.fine_region",
         )?;
-        let (sites, coarse) = initial_lattice(scene, &region);
-        let mut positions = sites.clone();
+        let (mut positions, coarse) = initial_lattice(scene, &region);
         jitter(scene, &mut positions, |i| {
             scene.dx * if coarse[i] { 2.0 } else { 1.0 }
         });
-        // a site the jitter moved into a body stays where it was
         let dim = scene.dim();
-        for (x, site) in positions.chunks_exact_mut(dim).zip(sites.chunks_exact(dim)) {
-            if scene.is_solid(x) {
-                x.copy_from_slice(site);
-            }
-        }
         let mut velocities = vec![0.0; positions.len()];
         initial_velocity(scene, &mut positions, &mut velocities);
         let rho0 = scene.fluid.density;
@@ -594,20 +587,27 @@ impl DualSimulation {
         }
     }
 
-    /// Positions, velocities and densities of the live particles (`pos`, `vel`, `rho`)
-    /// followed by the walls' (at rest, `rho0` until their pass sets it).
-    fn with_walls_state<'a>(
+    /// Runs `eval` on the pair rule and the state of the live particles at `pos`, `vel`
+    /// and `rho` followed by the walls (at rest, `rho0` until their pass sets it), and the
+    /// densities of that state.
+    fn with_walls_state<T>(
         &self,
-        pos: &'a [f64],
-        vel: &'a [f64],
-        rho: &'a [f64],
-    ) -> [Cow<'a, [f64]>; 3] {
+        pos: &[f64],
+        vel: &[f64],
+        rho: &[f64],
+        eval: impl FnOnce(&TwoLevels<'_, f64>, State<'_, f64>, &[f64]) -> T,
+    ) -> T {
         let dim = self.scene.dim();
-        [
-            extend(pos, self.wall_positions()),
-            self.with_wall_values(vel, dim, 0.0),
-            self.with_wall_values(rho, 1, self.scene.fluid.density),
-        ]
+        let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
+        let x = extend(pos, self.wall_positions());
+        let v = self.with_wall_values(vel, dim, 0.0);
+        let rho = self.with_wall_values(rho, 1, self.scene.fluid.density);
+        let state = State {
+            positions: &x,
+            velocities: &v,
+            mass: &self.mass_all,
+        };
+        eval(&rule, state, &rho)
     }
 
     /// The force the fluid exerts on each wall of the scene, `[walls * dim]` (empty
@@ -616,23 +616,18 @@ impl DualSimulation {
         let Some((_, walls)) = &self.walls else {
             return Vec::new();
         };
-        let dim = self.scene.dim();
-        let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
-        let [x, v, rho] = self.with_walls_state(&self.live.pos, &self.live.vel, &self.live.rho);
-        let state = State {
-            positions: &x,
-            velocities: &v,
-            mass: &self.mass_all,
-        };
-        forces::evaluate_measuring_walls(
-            &self.physics,
-            &rule,
-            &self.neighbors.list,
-            state,
-            forces::DensityFrom::Integrated(&rho),
-            walls,
-        )
-        .wall_force
+        let live = &self.live;
+        self.with_walls_state(&live.pos, &live.vel, &live.rho, |rule, state, rho| {
+            forces::evaluate_measuring_walls(
+                &self.physics,
+                rule,
+                &self.neighbors.list,
+                state,
+                forces::DensityFrom::Integrated(rho),
+                walls,
+            )
+            .wall_force
+        })
     }
 
     /// The mass-weighted mean velocity along `axis` (the flow controller's measure).
@@ -643,26 +638,15 @@ impl DualSimulation {
     /// The body force's current component along the flow controller's axis (0 without a
     /// constant body force).
     pub fn driving_acceleration(&self) -> f64 {
-        let axis = self.scene.flow_control.as_ref().map_or(0, |f| f.axis);
-        match &self.physics.body_force {
-            Some(mrflow_graphs::BodyForce::Constant { acceleration }) => acceleration[axis],
-            _ => 0.0,
-        }
+        solver::driving_acceleration(&self.scene, &self.physics)
     }
 
     /// Eq. (11) at the current positions with the volumes of the current densities.
     fn normalised_density(&self) -> Vec<f64> {
-        let dim = self.scene.dim();
-        let n = self.live.mass.len();
-        let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
-        let [x, v, rho] = self.with_walls_state(&self.live.pos, &self.live.vel, &self.live.rho);
-        let state = State {
-            positions: &x,
-            velocities: &v,
-            mass: &self.mass_all,
-        };
-        let mut out =
-            forces::normalised_density(&self.physics, &rule, &self.neighbors.list, state, &rho, n);
+        let (live, n) = (&self.live, self.live.mass.len());
+        let mut out = self.with_walls_state(&live.pos, &live.vel, &live.rho, |rule, state, rho| {
+            forces::normalised_density(&self.physics, rule, &self.neighbors.list, state, rho, n)
+        });
         out.truncate(n);
         out
     }
@@ -672,21 +656,16 @@ impl DualSimulation {
     fn forces(&self, pos: &[f64], vel: &[f64], rho: &[f64]) -> forces::Forces<f64> {
         let dim = self.scene.dim();
         let n = self.live.mass.len();
-        let rule = TwoLevels::new(dim, self.h[0], &self.coarse_all);
-        let [x, v, rho] = self.with_walls_state(pos, vel, rho);
-        let state = State {
-            positions: &x,
-            velocities: &v,
-            mass: &self.mass_all,
-        };
-        let mut f = forces::evaluate_with_walls(
-            &self.physics,
-            &rule,
-            &self.neighbors.list,
-            state,
-            forces::DensityFrom::Integrated(&rho),
-            self.walls.as_ref().map(|(_, w)| w),
-        );
+        let mut f = self.with_walls_state(pos, vel, rho, |rule, state, rho| {
+            forces::evaluate_with_walls(
+                &self.physics,
+                rule,
+                &self.neighbors.list,
+                state,
+                forces::DensityFrom::Integrated(rho),
+                self.walls.as_ref().map(|(_, w)| w),
+            )
+        });
         f.density.truncate(n);
         f.acceleration.truncate(n * dim);
         if let Some(s) = &mut f.shift {

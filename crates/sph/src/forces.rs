@@ -175,9 +175,6 @@ impl<T: Real> WallState<T> {
 pub enum DensityFrom<'a, T> {
     /// Eq. (10), `rho_i = sum_j m_j W_ij`, at the evaluated positions.
     Summation,
-    /// Eq. (11), `rho_i = sum_j m_j W_ij / sum_j V_j W_ij` with the volumes
-    /// `V_j = m_j / rho_j` of these densities.
-    Normalised(&'a [T]),
     /// These densities as they are (integrated by the continuity equation); the evaluation
     /// also returns their rate ([`Forces::density_rate`]).
     Integrated(&'a [T]),
@@ -241,8 +238,8 @@ impl<'a, T: Real, const D: usize> Pairs<'a, T, D> {
 
 /// Density, pressure, shift and acceleration at `state`, with the pairs listed in `nl`
 /// (every pair within the kernel support must be listed), the density as `from` says.
-/// With [`DensityFrom::Normalised`] the shift uses the volumes of the densities given;
-/// otherwise those of the evaluation's density.
+/// (Eq. 11, the dual solver's periodic reset, is [`normalised_density`]: as every
+/// evaluation's density it would not follow compression.)
 ///
 /// # Panics
 /// If the arrays disagree in length (a programming error of the caller).
@@ -320,7 +317,7 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     );
     let given = match from {
         DensityFrom::Summation => None,
-        DensityFrom::Normalised(rho) | DensityFrom::Integrated(rho) => Some(rho),
+        DensityFrom::Integrated(rho) => Some(rho),
     };
     assert!(
         given.is_none_or(|p| p.len() == n),
@@ -335,12 +332,9 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     );
     let pairs = Pairs::<T, D>::of(physics, state.positions);
     let first = walls.map_or(n, |w| w.first);
-    let mut density = match from {
-        DensityFrom::Integrated(rho) => rho.to_vec(),
-        DensityFrom::Normalised(rho) => {
-            density::<T, R, D>(rule, nl, &pairs, state.mass, Some(rho), first)
-        }
-        DensityFrom::Summation => density::<T, R, D>(rule, nl, &pairs, state.mass, None, first),
+    let mut density = match given {
+        Some(rho) => rho.to_vec(),
+        None => density::<T, R, D>(rule, nl, &pairs, state.mass, None, first),
     };
     let eos = physics.eos;
     if physics.free_surface {
@@ -372,13 +366,8 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         None => None,
     };
     let shift = physics.transport.map(|tv| {
-        // the volumes eq. (11) used, or the evaluation's own
-        let rho = match from {
-            DensityFrom::Normalised(rho) => rho,
-            _ => &density,
-        };
         let scale = -tv.tau * tv.pressure;
-        transport_shift::<T, R, D>(rule, nl, &pairs, state.mass, rho, scale, first)
+        transport_shift::<T, R, D>(rule, nl, &pairs, state.mass, &density, scale, first)
     });
     let vol: Vec<T> = state
         .mass
@@ -401,7 +390,8 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         }),
     };
     let acceleration = momentum::<T, R, D>(physics, rule, nl, &pairs, state, &fields);
-    let density_rate = matches!(from, DensityFrom::Integrated(_))
+    let density_rate = given
+        .is_some()
         .then(|| continuity::<T, R, D>(rule, nl, &pairs, state, &fields, first));
     let wall_force = match (measure, &moving) {
         (true, Some((w, _))) => {

@@ -9,8 +9,9 @@ use crate::scene::{InitialVelocity, Scene};
 
 /// Displaces every particle of a lattice by a uniform random offset in
 /// `[-a, a] spacing(i)` per axis, `a = scene.position_noise`, seeded by `scene.seed`
-/// (particle by particle, axis by axis), and wraps the result into the periodic box.
-/// Both solvers start from it: `spacing(i)` is `dx`, or `2 dx` for coarse particles.
+/// (particle by particle, axis by axis), and wraps the result into the periodic box; a
+/// site the offset would move into a body stays where it was. Both solvers start from it:
+/// `spacing(i)` is `dx`, or `2 dx` for coarse particles.
 pub fn jitter(scene: &Scene, positions: &mut [f64], spacing: impl Fn(usize) -> f64) {
     if scene.position_noise <= 0.0 {
         return;
@@ -20,12 +21,17 @@ pub fn jitter(scene: &Scene, positions: &mut [f64], spacing: impl Fn(usize) -> f
         return;
     };
     let mut rng = ChaCha8Rng::seed_from_u64(scene.seed);
+    let mut site = vec![0.0; dim];
     for (i, x) in positions.chunks_exact_mut(dim).enumerate() {
+        site.copy_from_slice(x);
         let a = scene.position_noise * spacing(i);
         for c in x.iter_mut() {
             *c += rng.random_range(-a..=a);
         }
         geometry.wrap(x);
+        if scene.is_solid(x) {
+            x.copy_from_slice(&site);
+        }
     }
 }
 
@@ -112,16 +118,9 @@ impl Particles {
     /// the weight of the fluid above from the start.
     pub fn lattice(scene: &Scene) -> Self {
         let dim = scene.dim();
-        let sites = scene.fluid_sites();
-        let n = sites.len() / dim;
-        let mut positions = sites.clone();
+        let mut positions = scene.fluid_sites();
+        let n = positions.len() / dim;
         jitter(scene, &mut positions, |_| scene.dx);
-        // a site the jitter moved into a body stays where it was
-        for (x, site) in positions.chunks_exact_mut(dim).zip(sites.chunks_exact(dim)) {
-            if scene.is_solid(x) {
-                x.copy_from_slice(site);
-            }
-        }
         let mut velocities = vec![0.0; n * dim];
         initial_velocity(scene, &mut positions, &mut velocities);
         let cell = scene.dx.powi(dim as i32);

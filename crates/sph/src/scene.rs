@@ -291,47 +291,6 @@ fn default_every() -> u64 {
     1
 }
 
-impl MultiResolution {
-    /// A body's wall particles sit on the fine lattice and its neighbourhood is fine: every
-    /// fine lattice site within `3 dx` of a body lies in the fine region at the start.
-    fn bodies_in_fine_particles(
-        scene: &Scene,
-        region: &mrflow_multires::Region,
-    ) -> Result<(), Invalid> {
-        let bodies: Vec<(usize, &Wall)> = (scene.walls.iter().enumerate())
-            .filter(|(_, w)| !matches!(w, Wall::Side { .. }))
-            .collect();
-        if bodies.is_empty() {
-            return Ok(());
-        }
-        let dim = scene.dim();
-        let counts = scene.lattice_counts();
-        let margin = 3.0 * scene.dx;
-        let mut x = vec![0.0; dim];
-        for site in 0..counts.iter().product::<usize>() {
-            let mut rem = site;
-            for (xk, &c) in x.iter_mut().zip(&counts) {
-                *xk = ((rem % c) as f64 + 0.5) * scene.dx;
-                rem /= c;
-            }
-            for &(k, w) in &bodies {
-                if w.within(&x, margin) && region.depth(&x, 0.0) <= 0.0 {
-                    return Err(Invalid::new(
-                        "fine_region",
-                        format!("walls[{k}]"),
-                        format!(
-                            "a body in a dual-resolution scene must lie inside the fine \
-                             region with 3 dx ({margin}) to spare; the site {x:?} beside \
-                             it is coarse"
-                        ),
-                    ));
-                }
-            }
-        }
-        Ok(())
-    }
-}
-
 fn default_density_reinit() -> u64 {
     20
 }
@@ -1128,6 +1087,45 @@ impl Validate for Scene {
 }
 
 impl MultiResolution {
+    /// A body's wall particles sit on the fine lattice and its neighbourhood is fine: every
+    /// fine lattice site within `3 dx` of a body lies in the fine region at the start.
+    fn bodies_in_fine_particles(
+        scene: &Scene,
+        region: &mrflow_multires::Region,
+    ) -> Result<(), Invalid> {
+        let bodies: Vec<(usize, &Wall)> = (scene.walls.iter().enumerate())
+            .filter(|(_, w)| !matches!(w, Wall::Side { .. }))
+            .collect();
+        if bodies.is_empty() {
+            return Ok(());
+        }
+        let dim = scene.dim();
+        let counts = scene.lattice_counts();
+        let margin = 3.0 * scene.dx;
+        let mut x = vec![0.0; dim];
+        for site in 0..counts.iter().product::<usize>() {
+            let mut rem = site;
+            for (xk, &c) in x.iter_mut().zip(&counts) {
+                *xk = ((rem % c) as f64 + 0.5) * scene.dx;
+                rem /= c;
+            }
+            for &(k, w) in &bodies {
+                if w.within(&x, margin) && region.depth(&x, 0.0) <= 0.0 {
+                    return Err(Invalid::new(
+                        "fine_region",
+                        format!("walls[{k}]"),
+                        format!(
+                            "a body in a dual-resolution scene must lie inside the fine \
+                             region with 3 dx ({margin}) to spare; the site {x:?} beside \
+                             it is coarse"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Checks the section against its scene; keys are relative to `multi_resolution`.
     fn validate_for(&self, scene: &Scene) -> Result<(), Invalid> {
         // the box itself was checked before this section

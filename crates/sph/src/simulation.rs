@@ -2,7 +2,7 @@
 //! that stop a run with a clear message instead of letting it blow up silently.
 
 use burn::tensor::Device;
-use mrflow_graphs::{BodyForce, Radius, SearchMethod, search};
+use mrflow_graphs::{Radius, SearchMethod, search};
 
 use crate::SphError;
 use crate::engine::{Engine, FusedEngine, StepStats, TensorEngine};
@@ -294,11 +294,7 @@ impl Simulation {
     /// The body force's current component along the flow controller's axis (the scene's
     /// without a controller; 0 without a constant body force).
     pub fn driving_acceleration(&self) -> f64 {
-        let axis = self.scene.flow_control.as_ref().map_or(0, |f| f.axis);
-        match &self.physics.body_force {
-            Some(BodyForce::Constant { acceleration }) => acceleration[axis],
-            _ => 0.0,
-        }
+        solver::driving_acceleration(&self.scene, &self.physics)
     }
 
     /// The flow controller's body force for the next step of length `dt` (see
@@ -312,11 +308,10 @@ impl Simulation {
             dt,
         )?;
         self.flow_integral = integral;
-        if force.is_none() {
-            return Ok(());
+        if let Some(force) = force {
+            self.engine.set_body_force(Some(force.clone()));
+            self.physics.body_force = Some(force);
         }
-        self.engine.set_body_force(force.clone());
-        self.physics.body_force = force;
         Ok(())
     }
 

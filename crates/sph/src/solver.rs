@@ -234,7 +234,6 @@ pub(crate) fn choose_dt(
     }
 }
 
-/// The first particle (in array order) with a non-finite position or velocity.
 /// The flow controller's body force for the next step of length `dt`
 /// ([`crate::scene::FlowControl`]): the scene's constant body force plus
 /// `(2/tau) e + (1/tau^2) int e dt` along the controller's axis, `e` the target mean
@@ -274,6 +273,17 @@ pub(crate) fn mean_velocity(mass: &[f64], vel: &[f64], dim: usize, axis: usize) 
     p / m
 }
 
+/// The body force's current component along the flow controller's axis (along x without
+/// a controller; 0 without a constant body force).
+pub(crate) fn driving_acceleration(scene: &Scene, physics: &Physics) -> f64 {
+    let axis = scene.flow_control.as_ref().map_or(0, |f| f.axis);
+    match &physics.body_force {
+        Some(mrflow_graphs::BodyForce::Constant { acceleration }) => acceleration[axis],
+        _ => 0.0,
+    }
+}
+
+/// The first particle (in array order) with a non-finite position or velocity.
 pub(crate) fn first_non_finite(
     pos: &[f64],
     vel: &[f64],
