@@ -134,6 +134,26 @@ t_end: 1.0
 output: {every: 10}
 "#;
 
+/// A channel periodic along x with a disc, driven by a damping zone with a parabolic
+/// target and a ramp (the Schaefer & Turek channel in small).
+const DAMPED: &str = r#"
+name: damped
+box: [1.5, 0.5]
+periodic: [true, false]
+dx: 0.05
+fluid: {density: 1.0, viscosity: 0.05, sound_speed: 10.0}
+transport_velocity: {time_scale: 0.5}
+walls:
+  - {kind: side, axis: 1, side: low}
+  - {kind: side, axis: 1, side: high}
+  - {kind: disc, centre: [0.4, 0.24], radius: 0.1}
+damping: {axis: 0, span: [0.9, 1.5], rate: 40.0, target: {kind: parabolic, mean_velocity: 1.0, across: 1}, ramp: 0.005}
+position_noise: 0.3
+dt: 0.0002
+t_end: 1.0
+output: {every: 10}
+"#;
+
 const WALLED_3D: &str = r#"
 name: walled3d
 box: [1.0, 1.0, 0.8]
@@ -213,7 +233,7 @@ fn walled(
 #[test]
 fn engines_agree_with_walls_a_lid_and_a_body() {
     let dev = common::cpu();
-    for text in [WALLED, WALLED_3D, FREE_SURFACE] {
+    for text in [WALLED, WALLED_3D, FREE_SURFACE, DAMPED] {
         let (rho_f, w_f, x_f, v_f) = walled(text, EngineKind::Fused, Precision::F64, 20, &dev);
         let (rho_t, w_t, x_t, v_t) = walled(text, EngineKind::Tensor, Precision::F64, 20, &dev);
         assert_eq!(w_f.len(), w_t.len());
@@ -229,7 +249,8 @@ fn engines_agree_with_walls_a_lid_and_a_body() {
             x_f.len()
         );
         // measured: 2D 6.9e-16, 3.8e-15, 1.1e-16, 2.1e-15; 3D 5.5e-16, 4.4e-15, 1.1e-16, 7.4e-16;
-        // free surface 3.7e-16, 2.6e-15, 2.0e-17, 1.2e-15
+        // free surface 3.7e-16, 2.6e-15, 2.0e-17, 1.2e-15; damped channel 5.2e-16, 3.0e-15,
+        // 1.5e-16, 3.3e-15
         assert!(
             e_rho < 1e-14 && e_w < 1e-12 && e_x < 1e-14 && e_v < 1e-12,
             "{e_rho} {e_w} {e_x} {e_v}"

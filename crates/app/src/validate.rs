@@ -563,7 +563,7 @@ pub struct WakeResult {
     /// `2 F / (rho0 U^2 D)` of the force the fluid exerts on the disc, the fluid's mean
     /// velocity and the controller's body force.
     pub history: Vec<(f64, f64, f64, f64, f64)>,
-    /// `(t, C_D, C_L)` averaged over [`WAKE_FILTER`] centred on `t` (the instantaneous
+    /// `(t, C_D, C_L)` averaged over [`wake_filter`] centred on `t` (the instantaneous
     /// forces carry the weakly compressible model's acoustic noise; the shedding's period
     /// is about 3 D / U), every 0.0025 time units.
     pub filtered: Vec<(f64, f64, f64)>,
@@ -575,6 +575,17 @@ pub struct WakeResult {
     pub drag_max: f64,
     /// Largest filtered lift coefficient magnitude.
     pub lift_max: f64,
+    /// Largest drag coefficient of the sinusoid at twice the shedding frequency fitted
+    /// (least squares, with a constant) to the unfiltered drag from `average_from` on: its
+    /// constant plus its amplitude. The moving average takes a part of the oscillation
+    /// off `drag_max` (a fraction `1 - sinc(w / P)` of it, `w` the filter width and `P`
+    /// the period); the fit does not.
+    pub drag_max_fit: Option<f64>,
+    /// Largest lift coefficient magnitude of the sinusoid at the shedding frequency fitted
+    /// to the unfiltered lift: `|constant| + amplitude`.
+    pub lift_max_fit: Option<f64>,
+    /// The width of the forces' moving average (see [`wake_filter`]).
+    pub filter: f64,
     /// Strouhal number `f D / U` from the filtered lift's upward crossings of its mean
     /// (each after a dip below it by a third of the largest excursion); `None` with fewer
     /// than two.
@@ -771,9 +782,72 @@ impl WakeSolver for DualSimulation {
     }
 }
 
-/// The width of the centred moving average of the wake's forces (time units): a tenth of
-/// `cylinder2d.yaml`'s shedding period, several of the acoustic periods `2 H / c0`.
+/// The widest centred moving average of the wake's forces (time units): a tenth of
+/// `cylinder2d.yaml`'s shedding period, about its channel's acoustic period `2 H / c0`.
 pub const WAKE_FILTER: f64 = 0.1;
+
+/// The width of the moving average of a wake's forces: the channel's acoustic period
+/// `2 H / c0` (`H` the box across the flow), the noise the weakly compressible model adds
+/// to them, at most [`WAKE_FILTER`].
+pub fn wake_filter(scene: &Scene) -> f64 {
+    (2.0 * scene.box_size[1] / scene.fluid.sound_speed).min(WAKE_FILTER)
+}
+
+/// The velocity a wake's coefficients and Strouhal number are made with: a flow
+/// controller's target mean, or a damping zone's (the parabola's mean or the uniform
+/// velocity).
+pub fn wake_velocity(scene: &Scene) -> Option<f64> {
+    use mrflow_sph::damping::Target;
+    if let Some(f) = &scene.flow_control {
+        return Some(f.mean_velocity);
+    }
+    scene.damping.as_ref().map(|z| match z.target {
+        Target::Uniform { velocity } => velocity,
+        Target::Parabolic { mean_velocity, .. } => mean_velocity,
+    })
+}
+
+/// The least-squares fit `c + a cos(2 pi f t) + b sin(2 pi f t)` to `x` at `t`:
+/// `(c, sqrt(a^2 + b^2))`.
+pub fn harmonic_fit(t: &[f64], x: &[f64], frequency: f64) -> (f64, f64) {
+    let w = std::f64::consts::TAU * frequency;
+    // normal equations of the basis (1, cos, sin)
+    let mut m = [[0.0f64; 3]; 3];
+    let mut r = [0.0f64; 3];
+    for (&tk, &xk) in t.iter().zip(x) {
+        let phi = [1.0, (w * tk).cos(), (w * tk).sin()];
+        for i in 0..3 {
+            r[i] += phi[i] * xk;
+            for j in 0..3 {
+                m[i][j] += phi[i] * phi[j];
+            }
+        }
+    }
+    let c = solve3(m, r);
+    (c[0], c[1].hypot(c[2]))
+}
+
+/// `m^-1 r` by Cramer's rule (zeros when `m` is singular).
+fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> [f64; 3] {
+    let det = |a: [[f64; 3]; 3]| {
+        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+    };
+    let d = det(m);
+    if d.abs() < f64::MIN_POSITIVE {
+        return [0.0; 3];
+    }
+    let mut out = [0.0; 3];
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut a = m;
+        for i in 0..3 {
+            a[i][k] = r[i];
+        }
+        *o = det(a) / d;
+    }
+    out
+}
 
 /// The centred moving average of `values` (sampled every `step`) over `width`.
 fn moving_average(values: &[f64], step: f64, width: f64) -> Vec<f64> {
@@ -808,11 +882,10 @@ pub fn validate_cylinder(
         unreachable!("a disc was found");
     };
     let diameter = 2.0 * radius;
-    let u = scene
-        .flow_control
-        .as_ref()
-        .map(|f| f.mean_velocity)
-        .ok_or_else(|| fail("it needs a flow_control section"))?;
+    let u = wake_velocity(scene).ok_or_else(|| {
+        fail("it needs a flow_control section or a damping zone (its target's mean)")
+    })?;
+    let filter = wake_filter(scene);
     if average_from >= t_end {
         bail!("the average starts at t = {average_from}, after the run's end {t_end}");
     }
@@ -861,7 +934,7 @@ pub fn validate_cylinder(
         let sample = every as f64 * dt;
         let smooth = |pick: fn(&(f64, f64, f64, f64, f64)) -> f64| {
             let v: Vec<f64> = history.iter().map(pick).collect();
-            moving_average(&v, sample, WAKE_FILTER)
+            moving_average(&v, sample, filter)
         };
         let (cd, cl) = (smooth(|h| h.1), smooth(|h| h.2));
         let filtered: Vec<(f64, f64, f64)> = history
@@ -898,6 +971,15 @@ pub fn validate_cylinder(
         let times: Vec<f64> = late_f.iter().map(|h| h.0).collect();
         let lift: Vec<f64> = late_f.iter().map(|h| h.2 - lift_mean).collect();
         let strouhal_spectral = dominant_frequency(&times, &lift).map(|f| f * diameter / u);
+        let fit = |column: fn(&(f64, f64, f64, f64, f64)) -> f64, harmonic: f64| {
+            strouhal_spectral.map(|st| {
+                let x: Vec<f64> = late.iter().map(|h| column(h)).collect();
+                let t: Vec<f64> = late.iter().map(|h| h.0).collect();
+                harmonic_fit(&t, &x, harmonic * st * u / diameter)
+            })
+        };
+        // the lift oscillates at the shedding frequency, the drag at twice it
+        let (lift_fit, drag_fit) = (fit(|h| h.2, 1.0), fit(|h| h.1, 2.0));
         let strouhal = (periods >= 1).then(|| {
             let f = periods as f64 / (crossings[periods] - crossings[0]);
             f * diameter / u
@@ -915,6 +997,9 @@ pub fn validate_cylinder(
             drag_mean,
             drag_max,
             lift_max,
+            drag_max_fit: drag_fit.map(|(m, a)| m + a),
+            lift_max_fit: lift_fit.map(|(m, a)| m.abs() + a),
+            filter,
             strouhal,
             periods,
             strouhal_spectral,
@@ -966,7 +1051,7 @@ pub fn plot_cylinder(path: &Path, results: &[WakeResult]) -> Result<()> {
     let mut series = Vec::new();
     for (k, r) in results.iter().enumerate() {
         series.push(Series {
-            label: format!("C_D, dx = {} (filtered over {WAKE_FILTER})", r.dx),
+            label: format!("C_D, dx = {} (filtered over {:.3})", r.dx, r.filter),
             points: r.filtered.iter().map(|h| (h.0, h.1)).collect(),
             mark: Mark::Line,
             colour: Some(2 * k),
@@ -1635,12 +1720,15 @@ impl Validation {
     }
 
     fn cylinder_markdown(&self) -> String {
+        let three = |x: Option<f64>| x.map_or("-".into(), |s| format!("{s:.3}"));
         let r0 = SCHAEFER_TUREK_2D2;
         let mut report = format!(
-            "\nCylinder wake (periodic channel, blockage 0.25): from t = {} to {}; Schaefer & \
-             Turek 2D-2 (blockage 0.24, inflow/outflow): C_D max {:?}, C_L max {:?}, St {:?}\n\n\
+            "\nCylinder wake: from t = {} to {}; Schaefer & Turek 2D-2 (blockage 0.24, \
+             inflow/outflow): C_D max {:?}, C_L max {:?}, St {:?}. Max: of the filtered \
+             forces; fit: of the sinusoid fitted to the unfiltered ones\n\n\
              | dx | fluid particles | wall particles | dt | wall s | Re | C_D mean | C_D max | \
-             C_L max | St | periods |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+             C_D max (fit) | C_L max | C_L max (fit) | St | St (periodogram) | periods |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
             self.plan.cylinder_average_from,
             self.plan.cylinder_t_end,
             r0.drag_max,
@@ -1649,7 +1737,7 @@ impl Validation {
         );
         for r in &self.cylinder {
             report += &format!(
-                "| {} | {} | {} | {:.3e} | {:.1} | {:.0} | {:.3} | {:.3} | {:.3} | {} | {} |\n",
+                "| {} | {} | {} | {:.3e} | {:.1} | {:.0} | {:.3} | {:.3} | {} | {:.3} | {} | {} | {} | {} |\n",
                 r.dx,
                 r.n,
                 r.wall_particles,
@@ -1658,8 +1746,11 @@ impl Validation {
                 r.reynolds,
                 r.drag_mean,
                 r.drag_max,
+                three(r.drag_max_fit),
                 r.lift_max,
-                r.strouhal.map_or("-".into(), |s| format!("{s:.3}")),
+                three(r.lift_max_fit),
+                three(r.strouhal),
+                three(r.strouhal_spectral),
                 r.periods
             );
         }
@@ -1731,6 +1822,24 @@ mod tests {
 
     /// The periodogram's peak finds a sinusoid's frequency to the grid step through noise
     /// that adds zero crossings, and the larger of two tones.
+    #[test]
+    fn the_harmonic_fit_recovers_a_tone_beside_noise_and_a_second_tone() {
+        let t: Vec<f64> = (0..3000).map(|k| 5.0 + k as f64 * 0.001).collect();
+        let x: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| {
+                let noise = ((k as f64 * 12.9898).sin() * 43758.5453).fract() - 0.5;
+                0.3 + 0.9 * (std::f64::consts::TAU * 3.0 * t + 0.7).sin()
+                    + 0.2 * (std::f64::consts::TAU * 17.0 * t).cos()
+                    + 0.05 * noise
+            })
+            .collect();
+        let (c, a) = harmonic_fit(&t, &x, 3.0);
+        // 9 whole periods of the tone, 51 of the other: they are nearly orthogonal
+        assert!((c - 0.3).abs() < 5e-3 && (a - 0.9).abs() < 5e-3, "{c} {a}");
+    }
+
     #[test]
     fn the_dominant_frequency_is_the_largest_tone() {
         let t: Vec<f64> = (0..2400).map(|k| 6.0 + 0.0025 * k as f64).collect();

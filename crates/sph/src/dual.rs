@@ -417,6 +417,9 @@ impl DualSimulation {
             self.physics.body_force = Some(force);
         }
         self.flow_integral = integral;
+        if let Some(d) = &mut self.physics.damping {
+            d.set_time(self.time);
+        }
         let margin =
             dt * (self.last.max_speed + self.last.max_shift + 0.5 * dt * self.last.max_accel);
         self.update_neighbors(margin, false)?;

@@ -667,11 +667,13 @@ fn momentum<T: Real, R: PairRule<T>, const D: usize>(
                     rule, pairs, state, fields, eta, first, i, j as usize, &mut f,
                 );
             }
+            let x = &state.positions[i * D..(i + 1) * D];
             let mut g = [T::zero(); D];
-            physics.body_force_at(&state.positions[i * D..(i + 1) * D], &mut g);
+            physics.body_force_at(x, &mut g);
             for k in 0..D {
                 a[k] = f[k] / mass[i] + g[k];
             }
+            physics.add_damping(x, &state.velocities[i * D..(i + 1) * D], a);
         });
     acc
 }

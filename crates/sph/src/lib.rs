@@ -49,6 +49,8 @@
 pub mod analytic;
 /// The restart file of both solvers.
 pub mod checkpoint;
+/// Damping zones: a periodic channel made an inflow/outflow channel.
+pub mod damping;
 /// Dual-resolution SPH with splitting and merging.
 pub mod dual;
 /// The single-resolution engines (fused host loop and tensor operations).

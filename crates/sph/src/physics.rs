@@ -87,6 +87,8 @@ pub struct Physics {
     pub free_surface: bool,
     /// Monaghan's artificial viscosity `alpha` (0: none).
     pub artificial_viscosity: f64,
+    /// The damping zone at the current time, if the scene has one.
+    pub damping: Option<crate::damping::Damping>,
 }
 
 /// The transport-velocity shift in solver units: particles move with `v + tau b`,
@@ -128,6 +130,10 @@ impl Physics {
             }),
             free_surface: f.region.is_some(),
             artificial_viscosity: f.artificial_viscosity,
+            damping: scene
+                .damping
+                .as_ref()
+                .map(|z| crate::damping::Damping::new(z, &scene.box_size)),
         })
     }
 
@@ -137,6 +143,15 @@ impl Physics {
         match &self.body_force {
             None => out.fill(T::zero()),
             Some(f) => f.at(x, &self.geometry, out),
+        }
+    }
+
+    /// Adds the damping zone's acceleration at position `x` and velocity `v` to `a`
+    /// (nothing without a zone).
+    #[inline]
+    pub fn add_damping<T: Real>(&self, x: &[T], v: &[T], a: &mut [T]) {
+        if let Some(d) = &self.damping {
+            d.add(x, v, a);
         }
     }
 
@@ -164,6 +179,10 @@ impl Physics {
             acoustic,
             force,
             viscous,
+            damping: self
+                .damping
+                .as_ref()
+                .map_or(f64::INFINITY, |d| 0.5 / d.rate()),
         }
     }
 }
@@ -178,6 +197,9 @@ pub struct TimeStepBound {
     pub force: f64,
     /// `0.125 h^2 / nu`.
     pub viscous: f64,
+    /// `0.5 / sigma_max` of a damping zone (infinite without one): not eq. (17), the
+    /// explicit step's bound on a relaxation.
+    pub damping: f64,
 }
 
 /// The term of eq. (17) that limits the time step.
@@ -189,6 +211,8 @@ pub enum Limiter {
     Force,
     /// `0.125 h^2 / nu`.
     Viscous,
+    /// `0.5 / sigma_max` of a damping zone.
+    Damping,
 }
 
 impl std::fmt::Display for Limiter {
@@ -197,13 +221,14 @@ impl std::fmt::Display for Limiter {
             Self::Acoustic => "acoustic (0.25 h/(c0+|v|max))",
             Self::Force => "force (0.25 sqrt(h/|a|max))",
             Self::Viscous => "viscous (0.125 h^2/nu)",
+            Self::Damping => "damping (0.5/damping.rate)",
         })
     }
 }
 
 impl TimeStepBound {
-    /// The smallest of the three terms and which one it is (the first of equals, in the
-    /// order acoustic, force, viscous).
+    /// The smallest of the terms and which one it is (the first of equals, in the order
+    /// acoustic, force, viscous, damping).
     pub fn min(&self) -> (f64, Limiter) {
         let mut best = (self.acoustic, Limiter::Acoustic);
         if self.force < best.0 {
@@ -211,6 +236,9 @@ impl TimeStepBound {
         }
         if self.viscous < best.0 {
             best = (self.viscous, Limiter::Viscous);
+        }
+        if self.damping < best.0 {
+            best = (self.damping, Limiter::Damping);
         }
         best
     }
@@ -243,6 +271,7 @@ mod tests {
             multi_resolution: None,
             transport_velocity: None,
             flow_control: None,
+            damping: None,
             t_end: 1.0,
             dt: None,
             output: Output {

@@ -52,6 +52,10 @@ pub struct Scene {
     /// force (see [`FlowControl`]); absent means the body force is the scene's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flow_control: Option<FlowControl>,
+    /// A damping zone that relaxes the fluid crossing it to an inflow velocity (see
+    /// [`crate::damping`]); absent means none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping: Option<crate::damping::DampingZone>,
     /// Transport-velocity correction (Adami et al. 2013); absent means particles move
     /// with the fluid velocity, as in the scheme of Bohaju et al. 2023 (appendix F).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -755,6 +759,7 @@ impl Scene {
         )?;
         self.validate_free_surface()?;
         self.validate_flow_control()?;
+        self.validate_damping()?;
         if let Some(tv) = &self.transport_velocity {
             if let Some(pb) = tv.background_pressure {
                 Invalid::positive("transport_velocity.background_pressure", pb)?;
@@ -789,6 +794,33 @@ impl Scene {
             "adjusts a constant body force: give body_force: {kind: constant, acceleration: \
              [..]} (its component along the axis is the starting guess)",
         )
+    }
+
+    /// The damping zone: its own rules, not beside a flow controller (both would drive
+    /// the flow), and a fixed time step it keeps stable (`rate dt <= 0.5`).
+    fn validate_damping(&self) -> Result<(), Invalid> {
+        let Some(zone) = &self.damping else {
+            return Ok(());
+        };
+        zone.validate(&self.box_size, &self.periodic)
+            .map_err(|e| e.within("damping"))?;
+        Invalid::check(
+            self.flow_control.is_none(),
+            "damping",
+            "present",
+            "drives the flow to its target, as flow_control would: give one of them",
+        )?;
+        if let Some(dt) = self.dt {
+            Invalid::check(
+                zone.rate * dt <= 0.5,
+                "damping.rate",
+                zone.rate,
+                format!(
+                    "times dt = {dt} must be at most 0.5 for the explicit step to relax, not overshoot"
+                ),
+            )?;
+        }
+        Ok(())
     }
 
     /// The artificial viscosity and the free surface: a region inside the box with

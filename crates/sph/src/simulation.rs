@@ -319,6 +319,10 @@ impl Simulation {
     pub fn advance(&mut self) -> Result<StepStats, SphError> {
         let dt = self.next_dt()?;
         self.control_flow(dt)?;
+        self.engine.set_damping_time(self.time);
+        if let Some(d) = &mut self.physics.damping {
+            d.set_time(self.time);
+        }
         let margin =
             dt * (self.last.max_speed + self.last.max_shift + 0.5 * dt * self.last.max_accel);
         let (physics, positions) = (&self.physics, &self.positions);

@@ -148,6 +148,12 @@ impl<T: Real> Engine for FusedEngine<T> {
         self.physics.body_force = force;
     }
 
+    fn set_damping_time(&mut self, t: f64) {
+        if let Some(d) = &mut self.physics.damping {
+            d.set_time(t);
+        }
+    }
+
     fn describe(&self) -> String {
         format!(
             "fused {} on the host ({} rayon threads)",

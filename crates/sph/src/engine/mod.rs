@@ -68,4 +68,6 @@ pub trait Engine: Send {
     fn describe(&self) -> String;
     /// Replaces the body force (a flow controller's adjustment) from the next step on.
     fn set_body_force(&mut self, force: Option<mrflow_graphs::BodyForce>);
+    /// Sets the time a damping zone's ramp reads (nothing without a zone).
+    fn set_damping_time(&mut self, t: f64);
 }

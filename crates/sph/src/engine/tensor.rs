@@ -192,6 +192,7 @@ impl TensorEngine {
             .body_force
             .as_ref()
             .map(|g| g.field(&pos, &self.physics.geometry)); // [n, dim]
+        let damping = (self.physics.damping.as_ref()).map(|z| z.field(&pos, &vel)); // [n, dim]
         // walls: pressure extrapolated from the fluid with the body force, density from the
         // inverse EOS, the ghost velocity the viscous term reads (Adami et al. 2012)
         let (rho, p, v_visc) = match &self.walls {
@@ -279,6 +280,9 @@ impl TensorEngine {
         let mut acc = scatter_add_rows(zeros, receivers.clone(), f) / self.mass.clone(); // [n, dim]
         if let Some(g) = g {
             acc = acc + g;
+        }
+        if let Some(damping) = damping {
+            acc = acc + damping;
         }
         if let Some(walls) = &self.walls {
             acc = acc * walls.fluid.clone();
@@ -479,6 +483,12 @@ impl Engine for TensorEngine {
 
     fn set_body_force(&mut self, force: Option<mrflow_graphs::BodyForce>) {
         self.physics.body_force = force;
+    }
+
+    fn set_damping_time(&mut self, t: f64) {
+        if let Some(d) = &mut self.physics.damping {
+            d.set_time(t);
+        }
     }
 }
 
