@@ -123,22 +123,48 @@ fn a_dual_resolution_run_writes_node_slots_with_per_frame_mass_and_type() {
             match kind[f * n + i] {
                 -1 => assert_eq!(mass[f * n + i], 0.0),
                 0 => assert!((mass[f * n + i] - 0.025f64.powi(2)).abs() < 1e-15),
-                1 => assert!((mass[f * n + i] - 0.05f64.powi(2)).abs() < 1e-15),
+                4 => assert!((mass[f * n + i] - 0.05f64.powi(2)).abs() < 1e-15),
                 k => panic!("type {k}"),
             }
         }
     }
     // particles split and merged between the first and the last frame
     assert_ne!(kind[..n], kind[(t - 1) * n..]);
-    // with walls, coarse fluid (type 1) and solid walls (LagrangeBench's 1) would share a
-    // type: refused before any work, naming the scene
-    let walled = common::scene("cylinder2d_dual", &["dx=0.04", "t_end=0.01"]);
-    let refused = common::temp_dir("dual-walled-dataset");
-    let e = run_scene(&walled, &RunOptions::new(&refused, &dev))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("cylinder2d_dual") && e.contains("walls"), "{e}");
-    assert!(!refused.join(METADATA).exists());
+    // with walls: the node slots (fine 0, coarse 4, empty -1), then the wall particles as
+    // LagrangeBench types them (solid 1), at rest, in every frame
+    let walled = common::scene(
+        "cylinder2d_dual",
+        &["dx=0.04", "t_end=0.05", "output.every=50", "dt=0.0005"],
+    );
+    let walled_dir = common::temp_dir("dual-walled-dataset");
+    run_scene(&walled, &RunOptions::new(&walled_dir, &dev)).unwrap();
+    let wm: Metadata =
+        serde_json::from_slice(&std::fs::read(walled_dir.join(METADATA)).unwrap()).unwrap();
+    let wt = read_trajectory(&walled_dir.join(TRAJECTORY)).unwrap();
+    let (ft, fnn, _) = wt.shape;
+    let (wmass, wkind) = wt.per_frame.clone().unwrap();
+    let slots = fnn - wm.wall_particles;
+    assert!(wm.wall_particles > 0 && ft >= 2);
+    for f in 0..ft {
+        let k = &wkind[f * fnn..(f + 1) * fnn];
+        assert!(
+            k[..slots].iter().all(|t| [-1, 0, 4].contains(t)),
+            "frame {f}"
+        );
+        assert!(
+            k[..slots].contains(&4) && k[..slots].contains(&0),
+            "frame {f}"
+        );
+        assert!(k[slots..].iter().all(|&t| t == 1), "frame {f}");
+        let v = &wt.velocities[f * fnn * 2..(f + 1) * fnn * 2];
+        assert!(v[slots * 2..].iter().all(|&c| c == 0.0));
+        let m: f64 = wmass[f * fnn..f * fnn + slots].iter().sum();
+        let m0: f64 = wmass[..slots].iter().sum();
+        assert!(
+            (m - m0).abs() < 1e-12 * m0,
+            "frame {f}: fluid mass {m0} -> {m}"
+        );
+    }
     let pictures = dataset_pictures(&dir).unwrap();
     assert!(pictures.iter().all(|p| common::is_png(p)), "{pictures:?}");
     // stopped after some steps and resumed (twice), the dataset is bit for bit the same

@@ -599,6 +599,46 @@ fn poiseuille_flow_between_walls_holds_at_dual_resolution() {
     }
 }
 
+/// A damping zone drives the channel of [`dual_channel`] without a body force (a ramped
+/// parabolic target, the Schaefer & Turek scenes' set-up): the dual solver, fine on the
+/// lower half, brings the same flow rate as the single-resolution solver all fine.
+#[test]
+fn a_damping_zone_drives_the_dual_channel_as_it_does_the_single_one() {
+    let dev = common::cpu();
+    use mrflow_sph::damping::{DampingZone, Target};
+    let mut scene = dual_channel("[{kind: band, axis: 1, lo: 0.0, hi: 0.5}]");
+    scene.body_force = None;
+    scene.damping = Some(DampingZone {
+        axis: 0,
+        span: [0.25, 0.4],
+        rate: 200.0,
+        target: Target::Parabolic {
+            mean_velocity: 1.0,
+            across: 1,
+        },
+        ramp: 0.2,
+    });
+    scene.t_end = 0.5;
+    scene.dt = Some(0.0005);
+    scene
+        .revalidate(std::path::Path::new("dual_zone.yaml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut dual = DualSimulation::new(&scene, &dev).unwrap();
+    let mut single_scene = scene.clone();
+    single_scene.multi_resolution = None;
+    let mut single = Simulation::new(&single_scene, &dev).unwrap();
+    while !single.finished() {
+        single.advance().unwrap();
+        dual.advance().unwrap();
+    }
+    let (u_d, u_s) = (dual.mean_velocity(0), single.mean_velocity(0).unwrap());
+    eprintln!(
+        "a zone drives the channel to a mean u of {u_d:.4} (dual) and {u_s:.4} (single) at t = 0.5"
+    );
+    // measured: see the message; the target's mean is 1
+    assert!(u_s > 0.5 && (u_d / u_s - 1.0).abs() < 0.01, "{u_d} {u_s}");
+}
+
 #[test]
 fn the_cylinder_wake_runs_at_dual_resolution_and_restores_bit_for_bit() {
     // cylinder2d_dual.yaml at dx = 0.04 (coarse 0.08): walls, a disc in the fine box, the

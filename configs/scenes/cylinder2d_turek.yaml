@@ -3,7 +3,7 @@
 # disc 0.005 below the centre line), a parabolic inflow of mean U = 1 (peak 1.5) at x = 0,
 # nu = 0.001 (Re = U D / nu = 100). The benchmark's outflow at x = 2.2 is a damping zone
 # here, x in [2.2, 2.706]: the fluid crossing it relaxes to the inflow parabola (rate rising
-# to 40 / time unit), so what re-enters at x = 0 is the benchmark's inflow and not the wake
+# to 400 / time unit), so what re-enters at x = 0 is the benchmark's inflow and not the wake
 # (mrflow_sph::damping). The zone drives the flow, its target ramped from rest over t = 1.
 # rho0 = 1, c0 = 15 (Mach 0.1 at the peak inflow), Tait gamma = 1, the transport velocity,
 # dx = 0.41 / 40 = 0.01025 (D = 9.8 spacings; 10,560 fluid particles), a lattice jittered by
@@ -29,7 +29,7 @@ walls:
 damping:
   axis: 0
   span: [2.2, 2.706]
-  rate: 40.0
+  rate: 400.0
   target: {kind: parabolic, mean_velocity: 1.0, across: 1}
   ramp: 1.0
 position_noise: 0.1

@@ -25,7 +25,7 @@ walls:
 damping:
   axis: 0
   span: [2.2, 2.706]
-  rate: 40.0
+  rate: 400.0
   target: {kind: parabolic, mean_velocity: 1.0, across: 1}
   ramp: 1.0
 multi_resolution:

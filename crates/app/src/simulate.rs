@@ -17,7 +17,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
 
 use mrflow_data::trajectory::{
-    CHECKPOINT, FLUID, FORMAT, FrameRef, MOVING_WALL, Metadata, SOLID_WALL, TrajectoryWriter,
+    CHECKPOINT, COARSE_FLUID, EMPTY_SLOT, FLUID, FORMAT, FrameRef, MOVING_WALL, Metadata,
+    SOLID_WALL, TrajectoryWriter,
 };
 use mrflow_sph::solver::{Frame, Snapshot, Solver, total_steps};
 use mrflow_sph::{Scene, checkpoint};
@@ -153,13 +154,22 @@ impl WallFrame {
         }
     }
 
-    /// `frame` with the wall particles appended (`frame` itself without walls).
+    /// `frame` as the dataset types it, the wall particles appended: a dual-resolution
+    /// solver's coarse particles become [`COARSE_FLUID`] (its fine ones are [`FLUID`] and
+    /// its empty slots [`EMPTY_SLOT`] already); `frame` itself when it has neither walls
+    /// nor coarse particles.
     pub fn append_to<'a>(&self, frame: &'a Frame) -> std::borrow::Cow<'a, Frame> {
-        if self.kind.is_empty() {
+        let coarse = frame.kind.contains(&mrflow_sph::solver::COARSE);
+        if self.kind.is_empty() && !coarse {
             return std::borrow::Cow::Borrowed(frame);
         }
-        debug_assert!(frame.kind.iter().all(|&k| k == FLUID));
         let mut f = frame.clone();
+        for k in f.kind.iter_mut() {
+            debug_assert!([FLUID, mrflow_sph::solver::COARSE, EMPTY_SLOT].contains(k));
+            if *k == mrflow_sph::solver::COARSE {
+                *k = COARSE_FLUID;
+            }
+        }
         f.positions.extend_from_slice(&self.positions);
         f.velocities.extend_from_slice(&self.velocities);
         f.mass.extend_from_slice(&self.mass);
@@ -214,14 +224,6 @@ fn frame_ref(f: &Frame) -> FrameRef<'_> {
 
 /// The solver and the dataset of a fresh or a resumed run.
 fn open(scene: &Scene, opts: &RunOptions) -> Result<(Box<dyn Solver>, Sink)> {
-    if scene.multi_resolution.is_some() && !scene.walls.is_empty() {
-        bail!(
-            "scene `{}`: a dual-resolution dataset with walls cannot be written yet (its \
-             coarse particles' type, 1, is LagrangeBench's solid wall); run it with \
-             `validate` or `tradeoff`, or write the single-resolution scene",
-            scene.name
-        );
-    }
     if opts.resume {
         let meta = Metadata::read(opts.out)?;
         if meta.scene != serde_json::to_value(scene)? {

@@ -535,6 +535,45 @@ pub fn wake_markdown(runs: &[WakeTradeRun]) -> String {
     s
 }
 
+/// Each run's wake against Schaefer & Turek's 2D-2 bounds (the runs' own reference):
+/// the largest drag and lift of the fitted sinusoids and the periodogram's Strouhal
+/// number, each with its error from the bounds' midpoint (0 inside the bounds is not
+/// claimed: the midpoint is the figure).
+pub fn wake_reference_markdown(runs: &[WakeTradeRun]) -> String {
+    let mid = |b: (f64, f64)| 0.5 * (b.0 + b.1);
+    let cell = |x: Option<f64>, bounds: (f64, f64)| {
+        x.map_or("-".into(), |x| {
+            format!("{x:.3} ({:+.1}%)", 100.0 * (x / mid(bounds) - 1.0))
+        })
+    };
+    let mut s = String::new();
+    if let Some(r) = runs.first() {
+        let b = r.wake.reference;
+        s += &format!(
+            "| run | D / dx | C_D mean | C_D max, fit (vs {:?}) | C_L max, fit (vs {:?}) | \
+             St (vs {:?}) | C_D max, C_L max filtered over {:.3} |\n\
+             |---|---|---|---|---|---|---|\n",
+            b.drag_max, b.lift_max, b.strouhal, r.wake.filter
+        );
+    }
+    for r in runs {
+        let w = &r.wake;
+        let b = w.reference;
+        s += &format!(
+            "| {} | {:.1} | {:.3} | {} | {} | {} | {:.3}, {:.3} |\n",
+            r.label,
+            w.diameter / w.dx,
+            w.drag_mean,
+            cell(w.drag_max_fit, b.drag_max),
+            cell(w.lift_max_fit, b.lift_max),
+            cell(w.strouhal_spectral, b.strouhal),
+            w.drag_max,
+            w.lift_max
+        );
+    }
+    s
+}
+
 /// The wake's mean `u_x` and `u_y` fluctuation profiles of every run
 /// (`tradeoff_wake_profiles.png`).
 pub fn wake_plot(dir: &Path, runs: &[WakeTradeRun]) -> Result<()> {

@@ -12,8 +12,10 @@
 //!   [`MOVING_WALL`](crate::trajectory::MOVING_WALL) 2: a scene's
 //!   wall particles follow its fluid, at rest, with their wall's velocity),
 //!   `[T, N]` for a dual-resolution one (`multi_resolution: true`), whose `N` is the node
-//!   capacity: particles keep their slot until they split or merge, type 0 = fine,
-//!   1 = coarse and -1 = an empty slot (zeros in every array);
+//!   capacity and then the wall particles: particles keep their slot until they split or
+//!   merge, type 0 = fine fluid, [`COARSE_FLUID`](crate::trajectory::COARSE_FLUID) 4 =
+//!   coarse fluid and -1 = an empty slot (zeros in every array), the walls typed 1 and 2
+//!   as above;
 //! - `checkpoint.npz`: the solver's restart file (written by the solver's crate, between
 //!   the two files above, so `metadata.json` is the commit point of a flush).
 
@@ -45,6 +47,12 @@ pub const SOLID_WALL: i32 = 1;
 /// The type of a wall particle of a moving wall, a lid (LagrangeBench's
 /// `NodeType.MOVING_WALL`): it stays where it is, and its velocity is its wall's.
 pub const MOVING_WALL: i32 = 2;
+/// The type of a coarse fluid particle in a dual-resolution dataset (a fine one is
+/// [`FLUID`]). LagrangeBench's `NodeType` gives 1 to 3 to walls and rigid bodies and
+/// leaves 4 to 8 free (`SIZE = 9`), and its models treat any type but the walls' as
+/// moving: a coarse particle is a fluid particle of its own kind there. (Datasets written
+/// before this type existed, with no walls, typed coarse particles 1.)
+pub const COARSE_FLUID: i32 = 4;
 
 /// Contents of `metadata.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -358,7 +366,8 @@ pub struct Trajectory {
     /// `[N]` types ([`FLUID`], [`SOLID_WALL`], [`MOVING_WALL`]; a dual-resolution run:
     /// the first frame's).
     pub particle_type: Vec<i32>,
-    /// Dual resolution: `[T, N]` masses and types (0 fine, 1 coarse, -1 empty slot).
+    /// Dual resolution: `[T, N]` masses and types ([`FLUID`] fine, [`COARSE_FLUID`],
+    /// [`EMPTY_SLOT`], then the walls' [`SOLID_WALL`] or [`MOVING_WALL`]).
     pub per_frame: Option<(Vec<f64>, Vec<i32>)>,
     /// `(T, N, dim)`.
     pub shape: (usize, usize, usize),

@@ -178,11 +178,14 @@ impl Damping {
     }
 
     /// The target velocity along the zone's axis at position `x`, the ramp included.
-    pub fn target_at(&self, x: &[f64]) -> f64 {
+    pub fn target_at<T: Real>(&self, x: &[T]) -> f64 {
         self.factor
             * match self.parabola {
                 None => self.speed,
-                Some((across, h)) => 6.0 * self.speed * x[across] * (h - x[across]) / (h * h),
+                Some((across, h)) => {
+                    let y = x[across].f64();
+                    6.0 * self.speed * y * (h - y) / (h * h)
+                }
             }
     }
 
@@ -194,8 +197,7 @@ impl Damping {
             return;
         }
         let sigma = T::of(self.rate_at(x_a));
-        let xs: Vec<f64> = x.iter().map(|c| c.f64()).collect();
-        let target = T::of(self.target_at(&xs));
+        let target = T::of(self.target_at(x));
         for (k, (ak, &vk)) in a.iter_mut().zip(v).enumerate() {
             let goal = if k == self.axis { target } else { T::zero() };
             *ak = *ak - sigma * (vk - goal);

@@ -12,7 +12,7 @@ use clap::{Parser, ValueEnum};
 use mrflow_app::device::DeviceArg;
 use mrflow_app::tradeoff::{
     TradeScenes, WakeScenes, markdown, plot, run_tradeoff, run_wake_tradeoff, wake_markdown,
-    wake_plot,
+    wake_plot, wake_reference_markdown,
 };
 use mrflow_sph::Scene;
 
@@ -144,6 +144,11 @@ fn main() -> Result<()> {
                 args.average_from, args.t_end
             );
             report += &wake_markdown(&runs);
+            report += &format!(
+                "\nAgainst Schaefer & Turek's (1996) benchmark 2D-2 (blockage 0.24, an inflow \
+                 and an outflow; the nearest published case of a periodic channel):\n\n{}",
+                wake_reference_markdown(&runs)
+            );
             mrflow_app::results::write(&results, &runs)?;
             wake_plot(&out, &runs)?;
             report
