@@ -635,7 +635,8 @@ fn a_damping_zone_drives_the_dual_channel_as_it_does_the_single_one() {
     eprintln!(
         "a zone drives the channel to a mean u of {u_d:.4} (dual) and {u_s:.4} (single) at t = 0.5"
     );
-    // measured: see the message; the target's mean is 1
+    // measured: 0.9674 (dual) and 0.9709 (single), the target's mean 1 (the zone's lag
+    // and the flow still spinning up near the walls)
     assert!(u_s > 0.5 && (u_d / u_s - 1.0).abs() < 0.01, "{u_d} {u_s}");
 }
 

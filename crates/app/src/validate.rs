@@ -1829,7 +1829,7 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(k, &t)| {
-                let noise = ((k as f64 * 12.9898).sin() * 43758.5453).fract() - 0.5;
+                let noise = ((k as f64 * 12.9898).sin() * 43758.5453).rem_euclid(1.0) - 0.5;
                 0.3 + 0.9 * (std::f64::consts::TAU * 3.0 * t + 0.7).sin()
                     + 0.2 * (std::f64::consts::TAU * 17.0 * t).cos()
                     + 0.05 * noise
