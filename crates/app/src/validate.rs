@@ -797,14 +797,10 @@ pub fn wake_filter(scene: &Scene) -> f64 {
 /// controller's target mean, or a damping zone's (the parabola's mean or the uniform
 /// velocity).
 pub fn wake_velocity(scene: &Scene) -> Option<f64> {
-    use mrflow_sph::damping::Target;
     if let Some(f) = &scene.flow_control {
         return Some(f.mean_velocity);
     }
-    scene.damping.as_ref().map(|z| match z.target {
-        Target::Uniform { velocity } => velocity,
-        Target::Parabolic { mean_velocity, .. } => mean_velocity,
-    })
+    scene.damping.as_ref().map(|z| z.target.mean_velocity())
 }
 
 /// The least-squares fit `c + a cos(2 pi f t) + b sin(2 pi f t)` to `x` at `t`:
@@ -971,11 +967,11 @@ pub fn validate_cylinder(
         let times: Vec<f64> = late_f.iter().map(|h| h.0).collect();
         let lift: Vec<f64> = late_f.iter().map(|h| h.2 - lift_mean).collect();
         let strouhal_spectral = dominant_frequency(&times, &lift).map(|f| f * diameter / u);
+        let late_t: Vec<f64> = late.iter().map(|h| h.0).collect();
         let fit = |column: fn(&(f64, f64, f64, f64, f64)) -> f64, harmonic: f64| {
             strouhal_spectral.map(|st| {
                 let x: Vec<f64> = late.iter().map(|h| column(h)).collect();
-                let t: Vec<f64> = late.iter().map(|h| h.0).collect();
-                harmonic_fit(&t, &x, harmonic * st * u / diameter)
+                harmonic_fit(&late_t, &x, harmonic * st * u / diameter)
             })
         };
         // the lift oscillates at the shedding frequency, the drag at twice it

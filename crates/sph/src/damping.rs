@@ -62,6 +62,16 @@ pub enum Target {
     },
 }
 
+impl Target {
+    /// The target's scale: the uniform velocity or the parabola's mean.
+    pub fn mean_velocity(&self) -> f64 {
+        match *self {
+            Self::Uniform { velocity } => velocity,
+            Self::Parabolic { mean_velocity, .. } => mean_velocity,
+        }
+    }
+}
+
 impl DampingZone {
     /// Checks the zone against a box of edge lengths `lengths` with periodic axes
     /// `periodic`; keys are relative to `damping`.
@@ -121,7 +131,7 @@ pub struct Damping {
     from: f64,
     to: f64,
     rate: f64,
-    /// `(peak factor, across, H)` of the parabola; `None` for a uniform target.
+    /// `(across, H)` of the parabola; `None` for a uniform target.
     parabola: Option<(usize, f64)>,
     /// The target's scale: the uniform velocity or the parabola's mean.
     speed: f64,
@@ -133,12 +143,9 @@ pub struct Damping {
 impl Damping {
     /// The zone of a validated scene in a box of edge lengths `lengths`, at `t = 0`.
     pub fn new(zone: &DampingZone, lengths: &[f64]) -> Self {
-        let (parabola, speed) = match zone.target {
-            Target::Uniform { velocity } => (None, velocity),
-            Target::Parabolic {
-                mean_velocity,
-                across,
-            } => (Some((across, lengths[across])), mean_velocity),
+        let parabola = match zone.target {
+            Target::Uniform { .. } => None,
+            Target::Parabolic { across, .. } => Some((across, lengths[across])),
         };
         let mut d = Self {
             axis: zone.axis,
@@ -146,7 +153,7 @@ impl Damping {
             to: zone.span[1],
             rate: zone.rate,
             parabola,
-            speed,
+            speed: zone.target.mean_velocity(),
             ramp: zone.ramp,
             factor: 1.0,
         };
@@ -192,11 +199,11 @@ impl Damping {
     /// Adds the zone's acceleration at position `x` and velocity `v` to `a`.
     #[inline]
     pub fn add<T: Real>(&self, x: &[T], v: &[T], a: &mut [T]) {
-        let x_a = x[self.axis].f64();
-        if x_a < self.from || x_a > self.to {
+        let sigma = self.rate_at(x[self.axis].f64());
+        if sigma == 0.0 {
             return;
         }
-        let sigma = T::of(self.rate_at(x_a));
+        let sigma = T::of(sigma);
         let target = T::of(self.target_at(x));
         for (k, (ak, &vk)) in a.iter_mut().zip(v).enumerate() {
             let goal = if k == self.axis { target } else { T::zero() };
