@@ -83,9 +83,10 @@ fn crossing_interface_splits_and_merges_and_conserves_mass_and_momentum() {
 #[test]
 fn the_transport_velocity_keeps_the_crossing_flow_on_the_analytic_profile() {
     // particles that split and merge disorder the flow and it sags like a too-viscous
-    // one; the transport velocity of the scene file keeps them ordered. Measured 4.16%
-    // without and 2.07% with it (1.1% before the density followed compression: with the
-    // pressure blind to it, this shear flow had no pressure noise)
+    // one; the transport velocity of the scene file keeps them ordered. Measured 3.14%
+    // without and 1.97% with it (4.16% and 2.07% before the resets kept the fluid's
+    // volume; 1.1% before the density followed compression: with the pressure blind to
+    // it, this shear flow had no pressure noise)
     let dev = common::cpu();
     let mut errors = Vec::new();
     for tv in [
@@ -105,7 +106,7 @@ fn the_transport_velocity_keeps_the_crossing_flow_on_the_analytic_profile() {
         errors.push(prof.rel_l2);
     }
     assert!(
-        errors[1] < 0.55 * errors[0] && errors[1] < 0.025,
+        errors[1] < 0.7 * errors[0] && errors[1] < 0.025,
         "{errors:?}"
     );
 }
@@ -694,8 +695,9 @@ fn the_taylor_green_vortex_decays_alike_on_both_solvers() {
     // all fine, the dual solver differs from the single-resolution one in its density
     // (the continuity equation reset by eq. 11, against summation): on the vortex, which
     // needs the pressure, both decay the kinetic energy near the analytic rate. Measured
-    // at t = 0.5: +1.12% (summation keeps some particle noise's energy) and -1.50%
-    // (continuity decays a little faster; -1.85% without the resets)
+    // at t = 0.5: +1.12% (summation keeps some particle noise's energy) and +0.37%
+    // (continuity; -1.50% before the resets kept the fluid's volume, -1.85% without
+    // resets)
     use mrflow_sph::analytic::taylor_green_kinetic_energy;
     let dev = common::cpu();
     let mut single_scene = common::scene("tgv2d", &["dx=0.025", "t_end=0.5"]);
@@ -736,4 +738,46 @@ fn the_taylor_green_vortex_decays_alike_on_both_solvers() {
         e_single.abs() < 0.03 && e_dual.abs() < 0.03,
         "{e_single} {e_dual}"
     );
+}
+
+#[test]
+fn the_continuity_density_keeps_the_volume_of_a_confined_fluid() {
+    // the Turek channel all fine at 2 dx: the wake's shear makes the continuity
+    // equation's density drift above the particles' own (eq. 10, exact with one particle
+    // size), and eq. (11), normalised, keeps the drift; the reset's volume correction
+    // holds the fluid at the volume it fills. Measured at t = 1: mean rho - mean
+    // summation +6.7e-3 without the correction (+2.6e-2 at t = 2, the shedding gone),
+    // -4.5e-4 with it
+    let run = |conserve: bool| {
+        let scene = common::scene(
+            "cylinder2d_turek_dual_allfine",
+            &[
+                "dx=0.0205",
+                "dt=0.00025",
+                &format!("multi_resolution.conserve_volume={conserve}"),
+            ],
+        );
+        let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
+        while sim.time < 1.0 - 1e-12 {
+            sim.advance().unwrap_or_else(|e| panic!("{e}"));
+        }
+        assert_eq!(sim.step % 20, 0, "t = 1 is a reset");
+        let s = sim.state();
+        let n = s.density.len() as f64;
+        let sum = sim.summation_density();
+        let mean = |r: &[f64]| r.iter().sum::<f64>() / n;
+        let volume: f64 = s.particles.mass.iter().zip(&s.density).map(|(m, r)| m / r).sum();
+        let filled = s.particles.mass.iter().sum::<f64>() / scene.fluid.density;
+        (mean(&s.density) - mean(&sum), volume / filled - 1.0)
+    };
+    let (drift_off, volume_off) = run(false);
+    let (drift_on, volume_on) = run(true);
+    eprintln!(
+        "Turek channel all fine at 2 dx, t = 1: mean rho - mean summation {drift_off:+.2e} \
+         (volume {volume_off:+.2e}) without the correction, {drift_on:+.2e} ({volume_on:+.2e}) \
+         with it"
+    );
+    assert!(drift_off > 4e-3 && volume_off < -4e-3, "{drift_off} {volume_off}");
+    assert!(drift_on.abs() < 1.5e-3, "{drift_on}");
+    assert!(volume_on.abs() < 1e-12, "{volume_on}");
 }

@@ -30,7 +30,7 @@ use crate::integrator::{Rates, predictor_corrector};
 use crate::kernel::quintic::SUPPORT;
 use crate::particles::{initial_velocity, jitter};
 use crate::physics::Physics;
-use crate::scene::{MultiResolution, Scene};
+use crate::scene::{DualDensity, MultiResolution, Scene};
 pub use crate::solver::PassTotals;
 use crate::solver::{
     self, COARSE, Counters, EMPTY, FINE, Frame, Snapshot, Solver, first_non_finite,
@@ -106,6 +106,10 @@ pub struct DualSimulation {
     every: u64,
     /// Steps between resets of the density by eq. (11).
     reinit: u64,
+    /// Continuity (integrated) or summation density.
+    density: DualDensity,
+    /// Whether each reset restores the fluid's volume `M / rho0` (a confined fluid).
+    conserve_volume: bool,
     /// Smoothing length of fine and coarse particles.
     h: [f64; 2],
     device: Device,
@@ -289,6 +293,8 @@ impl DualSimulation {
             },
             every: mr.every,
             reinit: mr.density_reinit,
+            density: mr.density,
+            conserve_volume: mr.conserve_volume && scene.fluid.region.is_none(),
             h,
             device: device.clone(),
             live,
@@ -430,10 +436,14 @@ impl DualSimulation {
         let mut corrected = false;
         let step = predictor_corrector(&self.live.pos, &self.live.vel, dt, |x, v| {
             let f = self.forces(x, v, &stage);
-            let rate = (f.density_rate.as_deref())
-                .expect("an evaluation with an integrated density returns its rate");
-            let c = if corrected { dt } else { 0.5 * dt };
-            stage = start.iter().zip(rate).map(|(r, d)| r + c * d).collect();
+            stage = match f.density_rate.as_deref() {
+                Some(rate) => {
+                    let c = if corrected { dt } else { 0.5 * dt };
+                    start.iter().zip(rate).map(|(r, d)| r + c * d).collect()
+                }
+                // summation: the density of the evaluated state
+                None => f.density.clone(),
+            };
             corrected = true;
             Ok::<_, SphError>(Rates {
                 acceleration: f.acceleration,
@@ -473,9 +483,12 @@ impl DualSimulation {
                 quantity: "density (or not positive)",
             });
         }
-        if self.step.is_multiple_of(self.reinit) {
+        if self.density == DualDensity::Continuity && self.step.is_multiple_of(self.reinit) {
             self.update_neighbors(0.0, false)?;
             self.live.rho = self.normalised_density();
+            if self.conserve_volume {
+                self.restore_volume();
+            }
         }
         if self.step.is_multiple_of(self.every) {
             self.pass()?;
@@ -626,7 +639,7 @@ impl DualSimulation {
                 rule,
                 &self.neighbors.list,
                 state,
-                forces::DensityFrom::Integrated(rho),
+                self.density_from(rho),
                 walls,
             )
             .wall_force
@@ -642,6 +655,40 @@ impl DualSimulation {
     /// constant body force).
     pub fn driving_acceleration(&self) -> f64 {
         solver::driving_acceleration(&self.scene, &self.physics)
+    }
+
+    /// The evaluations' density: `rho` as integrated, or eq. (10).
+    fn density_from<'a>(&self, rho: &'a [f64]) -> forces::DensityFrom<'a, f64> {
+        match self.density {
+            DualDensity::Continuity => forces::DensityFrom::Integrated(rho),
+            DualDensity::Summation => forces::DensityFrom::Summation,
+        }
+    }
+
+    /// Eq. (10), `rho_i = sum_j m_j W_ij`, at the current positions (a wall neighbour
+    /// counting with `m_i`), for comparison with the integrated density: with every
+    /// particle of one size it is the particles' own density.
+    pub fn summation_density(&self) -> Vec<f64> {
+        let n = self.live.mass.len();
+        let live = &self.live;
+        let mut out = self.with_walls_state(&live.pos, &live.vel, &live.rho, |rule, state, _| {
+            forces::summation_density(&self.physics, rule, &self.neighbors.list, state)
+        });
+        out.truncate(n);
+        out
+    }
+
+    /// Scales the densities so that the fluid's volume `sum_i m_i / rho_i` is `M / rho0`:
+    /// a fluid that fills its box has the box's volume (less its bodies), which the
+    /// lattice's masses `rho0 dx^dim` make `M / rho0`, and the passes conserve `M`.
+    fn restore_volume(&mut self) {
+        let live = &mut self.live;
+        let volume: f64 = live.mass.iter().zip(&live.rho).map(|(m, r)| m / r).sum();
+        let target = live.mass.iter().sum::<f64>() / self.scene.fluid.density;
+        let scale = volume / target;
+        for r in &mut live.rho {
+            *r *= scale;
+        }
     }
 
     /// Eq. (11) at the current positions with the volumes of the current densities.
@@ -665,7 +712,7 @@ impl DualSimulation {
                 rule,
                 &self.neighbors.list,
                 state,
-                forces::DensityFrom::Integrated(rho),
+                self.density_from(rho),
                 self.walls.as_ref().map(|(_, w)| w),
             )
         });

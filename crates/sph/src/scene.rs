@@ -289,6 +289,33 @@ pub struct MultiResolution {
     /// (default `20`).
     #[serde(default = "default_density_reinit")]
     pub density_reinit: u64,
+    /// How the density is found (default `continuity`): `summation` is eq. (10) at every
+    /// evaluation, as in single resolution, which is several percent off where kernels of
+    /// two lengths meet but follows the particles exactly where all are of one size (an
+    /// experiment that separates the density's formulation from the rest of the solver).
+    #[serde(default)]
+    pub density: DualDensity,
+    /// With the continuity density in a fluid that fills its box (no free surface), scale
+    /// the densities after each reset by eq. (11) so that the fluid's volume
+    /// `sum_i m_i / rho_i` is `M / rho0`, the volume it fills (default `true`). Eq. (11)
+    /// is normalised, so it keeps whatever mean the continuity equation drifted to.
+    #[serde(default = "default_true")]
+    pub conserve_volume: bool,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// How the dual-resolution solver finds the density ([`MultiResolution::density`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DualDensity {
+    /// The continuity equation, reset by eq. (11) every `density_reinit` steps.
+    #[default]
+    Continuity,
+    /// Eq. (10) at every evaluation.
+    Summation,
 }
 
 fn default_every() -> u64 {
