@@ -3,7 +3,9 @@
 //! elsewhere; a smoothing length and a mass per particle, pairwise `h_ij = (h_i + h_j)/2`,
 //! the density integrated by the continuity equation (volume form) and reset every
 //! `density_reinit` steps by eq. (11) of Bohaju et al. 2023 (`V_j = m_j/rho_j` of the
-//! current densities), and the time step of the finest `h`. The forces are the host force loop of
+//! current densities), then scaled so that a fluid filling its box keeps its volume
+//! `M / rho0` (eq. 11 is normalised and keeps a drifted mean), and the time step of the
+//! finest `h`. The forces are the host force loop of
 //! [`crate::forces`] with the [`TwoLevels`](crate::forces::TwoLevels) pair rule (which explains its one change to
 //! eq. 12), integrated by the same predictor-corrector as the single-resolution engines.
 //!
