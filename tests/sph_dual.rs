@@ -766,7 +766,13 @@ fn the_continuity_density_keeps_the_volume_of_a_confined_fluid() {
         let n = s.density.len() as f64;
         let sum = sim.summation_density();
         let mean = |r: &[f64]| r.iter().sum::<f64>() / n;
-        let volume: f64 = s.particles.mass.iter().zip(&s.density).map(|(m, r)| m / r).sum();
+        let volume: f64 = s
+            .particles
+            .mass
+            .iter()
+            .zip(&s.density)
+            .map(|(m, r)| m / r)
+            .sum();
         let filled = s.particles.mass.iter().sum::<f64>() / scene.fluid.density;
         (mean(&s.density) - mean(&sum), volume / filled - 1.0)
     };
@@ -777,7 +783,10 @@ fn the_continuity_density_keeps_the_volume_of_a_confined_fluid() {
          (volume {volume_off:+.2e}) without the correction, {drift_on:+.2e} ({volume_on:+.2e}) \
          with it"
     );
-    assert!(drift_off > 4e-3 && volume_off < -4e-3, "{drift_off} {volume_off}");
+    assert!(
+        drift_off > 4e-3 && volume_off < -4e-3,
+        "{drift_off} {volume_off}"
+    );
     assert!(drift_on.abs() < 1.5e-3, "{drift_on}");
     assert!(volume_on.abs() < 1e-12, "{volume_on}");
 }
