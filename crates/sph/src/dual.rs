@@ -444,7 +444,7 @@ impl DualSimulation {
                     start.iter().zip(rate).map(|(r, d)| r + c * d).collect()
                 }
                 // summation: the density of the evaluated state
-                None => f.density.clone(),
+                None => f.density,
             };
             corrected = true;
             Ok::<_, SphError>(Rates {
