@@ -745,7 +745,8 @@ fn the_continuity_density_keeps_the_volume_of_a_confined_fluid() {
     // the Turek channel all fine at 2 dx: the wake's shear makes the continuity
     // equation's density drift above the particles' own (eq. 10, exact with one particle
     // size), and eq. (11), normalised, keeps the drift; the reset's volume correction
-    // holds the fluid at the volume it fills. Measured at t = 1: mean rho - mean
+    // holds the fluid at the volume it fills (here with the resets by eq. 11 alone, the
+    // `normalised` reset, which shows the drift). Measured at t = 1: mean rho - mean
     // summation +6.7e-3 without the correction (+2.6e-2 at t = 2, the shedding gone),
     // -4.5e-4 with it
     let run = |conserve: bool| {
@@ -754,6 +755,7 @@ fn the_continuity_density_keeps_the_volume_of_a_confined_fluid() {
             &[
                 "dx=0.0205",
                 "dt=0.00025",
+                "multi_resolution.density_reset=normalised",
                 &format!("multi_resolution.conserve_volume={conserve}"),
             ],
         );
@@ -789,4 +791,63 @@ fn the_continuity_density_keeps_the_volume_of_a_confined_fluid() {
     );
     assert!(drift_on.abs() < 1.5e-3, "{drift_on}");
     assert!(volume_on.abs() < 1e-12, "{volume_on}");
+}
+
+#[test]
+fn the_local_summation_reset_takes_the_particles_own_density() {
+    // the Turek channel all fine at 2 dx: with every particle of one size the reset is
+    // eq. (10), the particles' own density, so the continuity density's local errors
+    // live for one reset period only; with eq. (11) they are smoothed and kept. Measured
+    // at t = 1 - 1 step (19 steps after a reset), largest |rho / eq. (10) - 1| and its
+    // rms over the fluid: 3.9e-2 / 6.0e-3 with eq. (11) resets, 2.3e-2 / 3.7e-3 with
+    // local summation (what 19 steps of the continuity equation drift from the
+    // particles' own density: the transport velocity moves them with v + tau b, the
+    // density follows v); right after the reset rho / eq. (10) is one factor (the
+    // volume's correction) to 6.9e-14
+    let run = |reset: &str| {
+        let scene = common::scene(
+            "cylinder2d_turek_dual_allfine",
+            &[
+                "dx=0.0205",
+                "dt=0.00025",
+                &format!("multi_resolution.density_reset={reset}"),
+            ],
+        );
+        let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
+        while sim.time < 1.0 - 1.5 * 0.00025 {
+            sim.advance().unwrap_or_else(|e| panic!("{e}"));
+        }
+        assert_eq!(sim.step % 20, 19, "the step before a reset");
+        let ratio = |sim: &DualSimulation| -> Vec<f64> {
+            let sum = sim.summation_density();
+            sim.state()
+                .density
+                .iter()
+                .zip(&sum)
+                .map(|(r, s)| r / s)
+                .collect()
+        };
+        let before = ratio(&sim);
+        let worst = before.iter().map(|q| (q - 1.0).abs()).fold(0.0, f64::max);
+        let rms =
+            (before.iter().map(|q| (q - 1.0).powi(2)).sum::<f64>() / before.len() as f64).sqrt();
+        sim.advance().unwrap();
+        let after = ratio(&sim);
+        let factor = after.iter().sum::<f64>() / after.len() as f64;
+        let spread = after.iter().map(|q| (q - factor).abs()).fold(0.0, f64::max);
+        (worst, rms, spread)
+    };
+    let (worst_eq11, rms_eq11, _) = run("normalised");
+    let (worst_local, rms_local, spread) = run("local_summation");
+    eprintln!(
+        "Turek channel all fine at 2 dx, 19 steps after the reset at t = 0.995: largest \
+         |rho / eq. (10) - 1| {worst_eq11:.2e} (rms {rms_eq11:.2e}) with eq. (11) resets, \
+         {worst_local:.2e} ({rms_local:.2e}) with local summation; after the local reset \
+         rho / eq. (10) is one factor to {spread:.1e}"
+    );
+    assert!(spread < 1e-12, "{spread}");
+    assert!(
+        rms_local < 0.75 * rms_eq11 && worst_local < 0.75 * worst_eq11,
+        "{rms_local} {rms_eq11} {worst_local} {worst_eq11}"
+    );
 }

@@ -32,7 +32,7 @@ use crate::integrator::{Rates, predictor_corrector};
 use crate::kernel::quintic::SUPPORT;
 use crate::particles::{initial_velocity, jitter};
 use crate::physics::Physics;
-use crate::scene::{DualDensity, MultiResolution, Scene};
+use crate::scene::{DensityReset, DualDensity, MultiResolution, Scene};
 pub use crate::solver::PassTotals;
 use crate::solver::{
     self, COARSE, Counters, EMPTY, FINE, Frame, Snapshot, Solver, first_non_finite,
@@ -112,6 +112,10 @@ pub struct DualSimulation {
     density: DualDensity,
     /// Whether each reset restores the fluid's volume `M / rho0` (a confined fluid).
     conserve_volume: bool,
+    /// `delta c0`, the continuity density's diffusion coefficient less the pair's `h`.
+    diffusion: f64,
+    /// Whether the reset takes eq. (10) where a particle's neighbours are of its size.
+    local_summation: bool,
     /// Smoothing length of fine and coarse particles.
     h: [f64; 2],
     device: Device,
@@ -268,6 +272,7 @@ impl DualSimulation {
         params.validate()?;
         let h_f = physics.kernel.h;
         let h = [h_f, 2.0 * h_f];
+        let diffusion = mr.density_diffusion * physics.sound_speed;
         let skin = scene.neighbor_skin * h_f;
         let walls = WallParticles::of(scene);
         let walls = (!walls.is_empty()).then(|| {
@@ -297,6 +302,9 @@ impl DualSimulation {
             reinit: mr.density_reinit,
             density: mr.density,
             conserve_volume: mr.conserve_volume && scene.fluid.region.is_none(),
+            diffusion,
+            local_summation: mr.density_reset == DensityReset::LocalSummation
+                && scene.fluid.region.is_none(),
             h,
             device: device.clone(),
             live,
@@ -487,7 +495,7 @@ impl DualSimulation {
         }
         if self.density == DualDensity::Continuity && self.step.is_multiple_of(self.reinit) {
             self.update_neighbors(0.0, false)?;
-            self.live.rho = self.normalised_density();
+            self.reset_density();
             if self.conserve_volume {
                 self.restore_volume();
             }
@@ -662,7 +670,10 @@ impl DualSimulation {
     /// The evaluations' density: `rho` as integrated, or eq. (10).
     fn density_from<'a>(&self, rho: &'a [f64]) -> forces::DensityFrom<'a, f64> {
         match self.density {
-            DualDensity::Continuity => forces::DensityFrom::Integrated(rho),
+            DualDensity::Continuity => forces::DensityFrom::Integrated {
+                rho,
+                diffusion: self.diffusion,
+            },
             DualDensity::Summation => forces::DensityFrom::Summation,
         }
     }
@@ -690,6 +701,38 @@ impl DualSimulation {
         let scale = volume / target;
         for r in &mut live.rho {
             *r *= scale;
+        }
+    }
+
+    /// The periodic reset of the continuity density: eq. (11) at every particle, or
+    /// with `local_summation` eq. (10) at each particle whose listed neighbours (walls
+    /// included, which are fine) are all of its own size, and eq. (11) over those
+    /// densities' volumes at the others.
+    fn reset_density(&mut self) {
+        if !self.local_summation {
+            self.live.rho = self.normalised_density();
+            return;
+        }
+        let n = self.live.mass.len();
+        let (list, coarse) = (&self.neighbors.list, &self.coarse_all);
+        let uniform: Vec<bool> = (0..n)
+            .map(|i| {
+                list.senders_of(i)
+                    .iter()
+                    .all(|&j| coarse[j as usize] == coarse[i])
+            })
+            .collect();
+        let summed = self.summation_density();
+        for ((r, s), u) in self.live.rho.iter_mut().zip(summed).zip(&uniform) {
+            if *u {
+                *r = s;
+            }
+        }
+        let normalised = self.normalised_density();
+        for ((r, s), u) in self.live.rho.iter_mut().zip(normalised).zip(&uniform) {
+            if !*u {
+                *r = s;
+            }
         }
     }
 

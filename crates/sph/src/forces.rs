@@ -176,8 +176,14 @@ pub enum DensityFrom<'a, T> {
     /// Eq. (10), `rho_i = sum_j m_j W_ij`, at the evaluated positions.
     Summation,
     /// These densities as they are (integrated by the continuity equation); the evaluation
-    /// also returns their rate ([`Forces::density_rate`]).
-    Integrated(&'a [T]),
+    /// also returns their rate ([`Forces::density_rate`]), with a density diffusion term
+    /// of coefficient `diffusion` = `delta c0` (zero: none; [`continuity`]).
+    Integrated {
+        /// `[n]` the densities.
+        rho: &'a [T],
+        /// `delta c0`, the diffusion term's coefficient without the pair's `h`.
+        diffusion: T,
+    },
 }
 
 /// What one evaluation computes.
@@ -315,9 +321,9 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         state.positions.len(),
         state.velocities.len()
     );
-    let given = match from {
-        DensityFrom::Summation => None,
-        DensityFrom::Integrated(rho) => Some(rho),
+    let (given, diffusion) = match from {
+        DensityFrom::Summation => (None, T::zero()),
+        DensityFrom::Integrated { rho, diffusion } => (Some(rho), diffusion),
     };
     assert!(
         given.is_none_or(|p| p.len() == n),
@@ -392,7 +398,7 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     let acceleration = momentum::<T, R, D>(physics, rule, nl, &pairs, state, &fields);
     let density_rate = given
         .is_some()
-        .then(|| continuity::<T, R, D>(rule, nl, &pairs, state, &fields, first));
+        .then(|| continuity::<T, R, D>(rule, nl, &pairs, state, &fields, first, diffusion));
     let wall_force = match (measure, &moving) {
         (true, Some((w, _))) => {
             wall_forces::<T, R, D>(physics, rule, nl, &pairs, state, &fields, w)
@@ -459,6 +465,12 @@ fn density<T: Real, R: PairRule<T>, const D: usize>(
 /// sum, the shift's push at the resolution interface compresses the density there and
 /// the profile error at t = 2 rose from 2.1% to 12%. A wall neighbour enters with its
 /// wall's velocity.
+///
+/// With `diffusion = delta c0 > 0` the rate gains the density diffusion term of Molteni &
+/// Colagrossi (2009), `delta h_ij c0 sum_j V_j 2 (rho_i - rho_j) (dW/dr) / r`: a Laplacian
+/// of the density (Morris's form) that damps the particle-scale noise the integrated
+/// density accumulates, zero on a uniform density; a wall neighbour enters with the
+/// density the wall pass extrapolated. Its total `sum_i V_i D_i` vanishes pair by pair.
 fn continuity<T: Real, R: PairRule<T>, const D: usize>(
     rule: &R,
     nl: &NeighborList,
@@ -466,6 +478,7 @@ fn continuity<T: Real, R: PairRule<T>, const D: usize>(
     state: State<'_, T>,
     fields: &Fields<'_, T>,
     first: usize,
+    diffusion: T,
 ) -> Vec<T> {
     let vel = state.velocities;
     let mut rate = vec![T::zero(); state.mass.len()];
@@ -474,6 +487,8 @@ fn continuity<T: Real, R: PairRule<T>, const D: usize>(
         .enumerate()
         .for_each(|(i, out)| {
             let mut sum = T::zero();
+            let mut diffused = T::zero();
+            let two = T::of(2.0);
             for &j in nl.senders_of(i) {
                 let j = j as usize;
                 let k = rule.kernel(i, j);
@@ -490,9 +505,14 @@ fn continuity<T: Real, R: PairRule<T>, const D: usize>(
                     vd = vd + (vel[i * D + kk] - u_j[kk]) * *dk;
                 }
                 let r = r2.sqrt();
-                sum = sum + fields.vol[j] * vd * k.kernel.dw_dr(r) / r;
+                let f = fields.vol[j] * k.kernel.dw_dr(r) / r;
+                sum = sum + f * vd;
+                if diffusion > T::zero() {
+                    let h = T::of(k.kernel.h);
+                    diffused = diffused + h * two * (fields.rho[i] - fields.rho[j]) * f;
+                }
             }
-            *out = fields.rho[i] * sum;
+            *out = fields.rho[i] * sum + diffusion * diffused;
         });
     rate
 }
@@ -864,4 +884,110 @@ pub fn max_norm<T: Real>(v: &[T], dim: usize) -> f64 {
         .reduce(T::zero, |a, b| a.max(b))
         .sqrt()
         .f64()
+}
+
+#[cfg(test)]
+mod tests {
+    use mrflow_graphs::{Radius, SearchMethod, search};
+
+    use super::{DensityFrom, State, Uniform, evaluate};
+    use crate::kernel::quintic::SUPPORT;
+    use crate::{Particles, Physics, Scene};
+
+    /// A periodic unit square at rest, dx = 0.02 (2,500 particles), c0 = 10.
+    const SQUARE: &str = r#"
+name: square
+box: [1.0, 1.0]
+periodic: [true, true]
+dx: 0.02
+fluid: {density: 1.0, viscosity: 0.01, sound_speed: 10.0}
+t_end: 1.0
+output: {every: 100}
+"#;
+
+    /// The continuity rate at rest on the lattice with densities `rho` and diffusion
+    /// coefficient `diffusion` (= delta c0), and the lattice's positions.
+    fn rate_at_rest(
+        rho: impl Fn(&[f64]) -> f64,
+        diffusion: f64,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>, f64) {
+        let scene = Scene::from_yaml(SQUARE, std::path::Path::new("square.yaml"), &[]).unwrap();
+        let physics = Physics::from_scene(&scene).unwrap();
+        let p = Particles::lattice(&scene);
+        let n = p.mass.len();
+        let rho: Vec<f64> = p.positions.chunks_exact(2).map(&rho).collect();
+        let nl = search(
+            &p.positions,
+            Radius::Uniform(SUPPORT * physics.kernel.h),
+            &physics.search_box,
+            SearchMethod::CellList,
+            false,
+        )
+        .unwrap();
+        let vel = vec![0.0; 2 * n];
+        let state = State {
+            positions: &p.positions,
+            velocities: &vel,
+            mass: &p.mass,
+        };
+        let rule = Uniform::new(physics.kernel);
+        let f = evaluate(
+            &physics,
+            &rule,
+            &nl,
+            state,
+            DensityFrom::Integrated {
+                rho: &rho,
+                diffusion,
+            },
+        );
+        (
+            f.density_rate.unwrap(),
+            p.positions.clone(),
+            rho,
+            physics.kernel.h,
+        )
+    }
+
+    #[test]
+    fn the_density_diffusion_is_a_laplacian_of_the_density() {
+        // rho = 1 + eps sin(2 pi x) at rest: the rate is delta c0 h laplacian(rho) =
+        // -delta c0 h (2 pi)^2 eps sin(2 pi x). Measured on the 50 x 50 lattice: largest
+        // error 0.21% of the amplitude (tested: 1%)
+        let (eps, k, diffusion) = (1e-3, std::f64::consts::TAU, 0.1 * 10.0);
+        let (rate, pos, rho, h) = rate_at_rest(|x| 1.0 + eps * (k * x[0]).sin(), diffusion);
+        let amplitude = diffusion * h * k * k * eps;
+        let worst = rate
+            .iter()
+            .zip(pos.chunks_exact(2))
+            .map(|(r, x)| (r + amplitude * (k * x[0]).sin()).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.01 * amplitude,
+            "largest error {worst:e} of amplitude {amplitude:e}"
+        );
+        // the term moves volume between particles and creates none: sum_i V_i D_i = 0
+        let dx2 = 0.02 * 0.02;
+        let net: f64 = rate.iter().zip(&rho).map(|(r, rho)| dx2 / rho * r).sum();
+        let scale: f64 = rate
+            .iter()
+            .zip(&rho)
+            .map(|(r, rho)| (dx2 / rho * r).abs())
+            .sum();
+        assert!(net.abs() < 1e-12 * scale, "net {net:e} of {scale:e}");
+    }
+
+    #[test]
+    fn the_density_diffusion_leaves_a_uniform_density_and_is_off_at_zero() {
+        let (uniform, ..) = rate_at_rest(|_| 1.01, 1.0);
+        assert!(
+            uniform.iter().all(|r| r.abs() < 1e-12),
+            "a uniform density diffuses"
+        );
+        let (off, ..) = rate_at_rest(|x| 1.0 + 1e-3 * (std::f64::consts::TAU * x[0]).sin(), 0.0);
+        assert!(
+            off.iter().all(|r| *r == 0.0),
+            "a density changes at rest without diffusion"
+        );
+    }
 }

@@ -301,6 +301,31 @@ pub struct MultiResolution {
     /// is normalised, so it keeps whatever mean the continuity equation drifted to.
     #[serde(default = "default_true")]
     pub conserve_volume: bool,
+    /// The continuity density's diffusion coefficient `delta` (Molteni & Colagrossi 2009):
+    /// `d rho_i / dt` gains `delta h c0 sum_j V_j 2 (rho_i - rho_j) (dW/dr) / r`, which
+    /// damps the noise the integrated density accumulates between resets (default `0`:
+    /// none; `0.1` is the usual value). Ignored with `density: summation`.
+    #[serde(default)]
+    pub density_diffusion: f64,
+    /// What the periodic reset sets the continuity density to (default `normalised`,
+    /// eq. 11; [`DensityReset`]).
+    #[serde(default)]
+    pub density_reset: DensityReset,
+}
+
+/// The dual-resolution solver's periodic density reset ([`MultiResolution::density_reset`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DensityReset {
+    /// Eq. (11) everywhere: the normalised summation over the current densities' volumes,
+    /// a smoothing of the current densities that keeps their local errors (and sees no
+    /// change of the particles' spacing).
+    #[default]
+    Normalised,
+    /// Eq. (10) for a particle whose neighbours are all of its own size (exact there),
+    /// then eq. (11) over those densities for the rest (those near the resolution
+    /// interface). With a free surface, eq. (11) everywhere (eq. 10 is deficient there).
+    LocalSummation,
 }
 
 fn default_true() -> bool {
@@ -1206,6 +1231,12 @@ impl MultiResolution {
             "density_reinit",
             self.density_reinit,
             "must be at least 1 (steps between resets of the density by eq. 11)",
+        )?;
+        Invalid::check(
+            self.density_diffusion.is_finite() && (0.0..=1.0).contains(&self.density_diffusion),
+            "density_diffusion",
+            self.density_diffusion,
+            "must be between 0 and 1 (the usual value is 0.1)",
         )?;
         Invalid::check(
             self.hysteresis.is_finite() && self.hysteresis >= std::f64::consts::FRAC_1_SQRT_2,
