@@ -422,6 +422,15 @@ fn dual_resolution_scene_errors_name_the_key() {
             "multi_resolution.density_reinit=0",
             "multi_resolution.density_reinit",
         ),
+        (
+            "multi_resolution.density_diffusion=2",
+            "multi_resolution.density_diffusion",
+        ),
+        (
+            "multi_resolution.density_diffusion=-0.1",
+            "multi_resolution.density_diffusion",
+        ),
+        ("multi_resolution.density_reset=eq10", "density_reset"),
     ] {
         let e = Scene::load(&path, &[ov.to_string()])
             .unwrap_err()
