@@ -177,7 +177,8 @@ pub enum DensityFrom<'a, T> {
     Summation,
     /// These densities as they are (integrated by the continuity equation); the evaluation
     /// also returns their rate ([`Forces::density_rate`]), with a density diffusion term
-    /// of coefficient `diffusion` = `delta c0` (zero: none; [`continuity`]).
+    /// of coefficient `diffusion` = `delta c0` (zero: none; the term is in the continuity
+    /// equation's rate, `docs/equations.md`).
     Integrated {
         /// `[n]` the densities.
         rho: &'a [T],
