@@ -728,6 +728,9 @@ impl DualSimulation {
                 *r = s;
             }
         }
+        if uniform.iter().all(|&u| u) {
+            return;
+        }
         let normalised = self.normalised_density();
         for ((r, s), u) in self.live.rho.iter_mut().zip(normalised).zip(&uniform) {
             if !*u {

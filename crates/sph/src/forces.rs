@@ -489,7 +489,6 @@ fn continuity<T: Real, R: PairRule<T>, const D: usize>(
         .for_each(|(i, out)| {
             let mut sum = T::zero();
             let mut diffused = T::zero();
-            let two = T::of(2.0);
             for &j in nl.senders_of(i) {
                 let j = j as usize;
                 let k = rule.kernel(i, j);
@@ -510,10 +509,10 @@ fn continuity<T: Real, R: PairRule<T>, const D: usize>(
                 sum = sum + f * vd;
                 if diffusion > T::zero() {
                     let h = T::of(k.kernel.h);
-                    diffused = diffused + h * two * (fields.rho[i] - fields.rho[j]) * f;
+                    diffused = diffused + h * (fields.rho[i] - fields.rho[j]) * f;
                 }
             }
-            *out = fields.rho[i] * sum + diffusion * diffused;
+            *out = fields.rho[i] * sum + T::of(2.0) * diffusion * diffused;
         });
     rate
 }
@@ -889,10 +888,8 @@ pub fn max_norm<T: Real>(v: &[T], dim: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use mrflow_graphs::{Radius, SearchMethod, search};
-
     use super::{DensityFrom, State, Uniform, evaluate};
-    use crate::kernel::quintic::SUPPORT;
+    use crate::simulation::uniform_list;
     use crate::{Particles, Physics, Scene};
 
     /// A periodic unit square at rest, dx = 0.02 (2,500 particles), c0 = 10.
@@ -917,14 +914,7 @@ output: {every: 100}
         let p = Particles::lattice(&scene);
         let n = p.mass.len();
         let rho: Vec<f64> = p.positions.chunks_exact(2).map(&rho).collect();
-        let nl = search(
-            &p.positions,
-            Radius::Uniform(SUPPORT * physics.kernel.h),
-            &physics.search_box,
-            SearchMethod::CellList,
-            false,
-        )
-        .unwrap();
+        let nl = uniform_list(&p.positions, &physics, 0.0).unwrap();
         let vel = vec![0.0; 2 * n];
         let state = State {
             positions: &p.positions,

@@ -425,7 +425,7 @@ impl Simulation {
 }
 
 /// Pairs within `3h + skin` of `positions` (the cell list).
-fn uniform_list(
+pub(crate) fn uniform_list(
     positions: &[f64],
     physics: &Physics,
     skin: f64,
