@@ -301,7 +301,11 @@ impl DualSimulation {
             every: mr.every,
             reinit: mr.density_reinit,
             density: mr.density,
-            conserve_volume: mr.conserve_volume && scene.fluid.region.is_none(),
+            // hybrid: eq. (10) holds the volume away from the interface, and the resets
+            // by eq. (11) tie the interface's densities to it
+            conserve_volume: mr.conserve_volume
+                && scene.fluid.region.is_none()
+                && mr.density == DualDensity::Continuity,
             diffusion,
             local_summation: mr.density_reset == DensityReset::LocalSummation
                 && scene.fluid.region.is_none(),
@@ -449,7 +453,17 @@ impl DualSimulation {
             stage = match f.density_rate.as_deref() {
                 Some(rate) => {
                     let c = if corrected { dt } else { 0.5 * dt };
-                    start.iter().zip(rate).map(|(r, d)| r + c * d).collect()
+                    let integrated = start.iter().zip(rate).map(|(r, d)| r + c * d);
+                    if f.summed.is_empty() {
+                        integrated.collect()
+                    } else {
+                        // hybrid: eq. (10) of the evaluated state where it was taken
+                        integrated
+                            .zip(&f.summed)
+                            .zip(&f.density)
+                            .map(|((r, &s), &d)| if s { d } else { r })
+                            .collect()
+                    }
                 }
                 // summation: the density of the evaluated state
                 None => f.density,
@@ -493,7 +507,7 @@ impl DualSimulation {
                 quantity: "density (or not positive)",
             });
         }
-        if self.density == DualDensity::Continuity && self.step.is_multiple_of(self.reinit) {
+        if self.density != DualDensity::Summation && self.step.is_multiple_of(self.reinit) {
             self.update_neighbors(0.0, false)?;
             self.reset_density();
             if self.conserve_volume {
@@ -667,12 +681,14 @@ impl DualSimulation {
         solver::driving_acceleration(&self.scene, &self.physics)
     }
 
-    /// The evaluations' density: `rho` as integrated, or eq. (10).
+    /// The evaluations' density: `rho` as integrated, eq. (10), or eq. (10) where the
+    /// support is of one size and `rho` elsewhere.
     fn density_from<'a>(&self, rho: &'a [f64]) -> forces::DensityFrom<'a, f64> {
         match self.density {
-            DualDensity::Continuity => forces::DensityFrom::Integrated {
+            DualDensity::Continuity | DualDensity::Hybrid => forces::DensityFrom::Integrated {
                 rho,
                 diffusion: self.diffusion,
+                summed_where_uniform: self.density == DualDensity::Hybrid,
             },
             DualDensity::Summation => forces::DensityFrom::Summation,
         }
@@ -772,6 +788,7 @@ impl DualSimulation {
         if let Some(r) = &mut f.density_rate {
             r.truncate(n);
         }
+        f.summed.truncate(n);
         f
     }
 }

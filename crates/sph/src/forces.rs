@@ -46,6 +46,8 @@ pub trait PairRule<T: Real>: Sync {
     fn kernel(&self, i: usize, j: usize) -> &PairKernel<T>;
     /// The pair weight of eq. (12) (and of the transport-velocity shift).
     fn weight(vol_i: T, vol_j: T) -> T;
+    /// Whether particles `i` and `j` have one smoothing length.
+    fn same_size(&self, i: usize, j: usize) -> bool;
 }
 
 /// Single resolution: one kernel, the weight `V_i^2 + V_j^2` of eq. (12), density eq. (10).
@@ -77,6 +79,11 @@ impl<T: Real> PairRule<T> for Uniform<T> {
     #[inline(always)]
     fn weight(vol_i: T, vol_j: T) -> T {
         vol_i * vol_i + vol_j * vol_j
+    }
+
+    #[inline(always)]
+    fn same_size(&self, _: usize, _: usize) -> bool {
+        true
     }
 }
 
@@ -127,6 +134,11 @@ impl<T: Real> PairRule<T> for TwoLevels<'_, T> {
     #[inline(always)]
     fn weight(vol_i: T, vol_j: T) -> T {
         T::of(2.0) * vol_i * vol_j
+    }
+
+    #[inline(always)]
+    fn same_size(&self, i: usize, j: usize) -> bool {
+        self.coarse[i] == self.coarse[j]
     }
 }
 
@@ -184,6 +196,11 @@ pub enum DensityFrom<'a, T> {
         rho: &'a [T],
         /// `delta c0`, the diffusion term's coefficient without the pair's `h`.
         diffusion: T,
+        /// Eq. (10) instead, at the evaluated positions, at each fluid particle whose
+        /// support holds only particles of its own size (walls included): there eq. (10)
+        /// is the particles' own density, while the integrated one drifts from it
+        /// ([`Forces::summed`] flags them; their rate is returned all the same).
+        summed_where_uniform: bool,
     },
 }
 
@@ -195,6 +212,9 @@ pub struct Forces<T> {
     /// `[n]` the continuity equation's `d rho / dt` (zero for wall particles), with
     /// [`DensityFrom::Integrated`]; `None` otherwise.
     pub density_rate: Option<Vec<T>>,
+    /// `[n]` whether each particle's density is eq. (10) of this evaluation rather than
+    /// the one given (`summed_where_uniform`); empty otherwise.
+    pub summed: Vec<bool>,
     /// `[n * dim]` acceleration, body force included.
     pub acceleration: Vec<T>,
     /// `[n * dim]` transport-velocity shift `tau b`; `None` without a transport velocity.
@@ -322,9 +342,13 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         state.positions.len(),
         state.velocities.len()
     );
-    let (given, diffusion) = match from {
-        DensityFrom::Summation => (None, T::zero()),
-        DensityFrom::Integrated { rho, diffusion } => (Some(rho), diffusion),
+    let (given, diffusion, where_uniform) = match from {
+        DensityFrom::Summation => (None, T::zero(), false),
+        DensityFrom::Integrated {
+            rho,
+            diffusion,
+            summed_where_uniform,
+        } => (Some(rho), diffusion, summed_where_uniform),
     };
     assert!(
         given.is_none_or(|p| p.len() == n),
@@ -342,6 +366,11 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     let mut density = match given {
         Some(rho) => rho.to_vec(),
         None => density::<T, R, D>(rule, nl, &pairs, state.mass, None, first),
+    };
+    let summed = if where_uniform {
+        summation_where_uniform::<T, R, D>(rule, nl, &pairs, state.mass, first, &mut density)
+    } else {
+        Vec::new()
     };
     let eos = physics.eos;
     if physics.free_surface {
@@ -409,6 +438,7 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
     Forces {
         density,
         density_rate,
+        summed,
         acceleration,
         shift,
         wall_force,
@@ -454,6 +484,41 @@ fn density<T: Real, R: PairRule<T>, const D: usize>(
             if previous.is_some() { num / den } else { num }
         })
         .collect()
+}
+
+/// Sets `density[i]` to eq. (10) at each fluid particle `i < first` whose support (the
+/// listed neighbours within the pair's kernel support, walls included) holds only
+/// particles of its own size, and returns those flags (`[n]`, walls `false`).
+fn summation_where_uniform<T: Real, R: PairRule<T>, const D: usize>(
+    rule: &R,
+    nl: &NeighborList,
+    pairs: &Pairs<'_, T, D>,
+    mass: &[T],
+    first: usize,
+    density: &mut [T],
+) -> Vec<bool> {
+    let mut summed = vec![false; mass.len()];
+    density[..first]
+        .par_iter_mut()
+        .zip(&mut summed[..first])
+        .enumerate()
+        .for_each(|(i, (rho, flag))| {
+            let mut sum = mass[i] * rule.self_kernel(i).w0;
+            for &j in nl.senders_of(i) {
+                let j = j as usize;
+                let k = rule.kernel(i, j);
+                let (_, r2) = pairs.offset(i, j);
+                if r2 < k.support2 {
+                    if !rule.same_size(i, j) {
+                        return;
+                    }
+                    sum = sum + mass[if j < first { j } else { i }] * k.kernel.w(r2.sqrt());
+                }
+            }
+            *rho = sum;
+            *flag = true;
+        });
+    summed
 }
 
 /// The continuity equation `d rho_i / dt = rho_i sum_j V_j (v_i - v_j) . grad_i W_ij`,
@@ -888,7 +953,8 @@ pub fn max_norm<T: Real>(v: &[T], dim: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::{DensityFrom, State, Uniform, evaluate};
+    use super::{DensityFrom, State, TwoLevels, Uniform, evaluate};
+    use crate::kernel::QuinticKernel;
     use crate::simulation::uniform_list;
     use crate::{Particles, Physics, Scene};
 
@@ -930,6 +996,7 @@ output: {every: 100}
             DensityFrom::Integrated {
                 rho: &rho,
                 diffusion,
+                summed_where_uniform: false,
             },
         );
         (
@@ -966,6 +1033,79 @@ output: {every: 100}
             .map(|(r, rho)| (dx2 / rho * r).abs())
             .sum();
         assert!(net.abs() < 1e-12 * scale, "net {net:e} of {scale:e}");
+    }
+
+    #[test]
+    fn the_hybrid_density_is_eq_10_exactly_where_the_support_is_of_one_size() {
+        // the periodic square with its right half coarse (mass 4x, h 2x): brute force
+        // over all pairs (minimum image, support 3 h_ij, h_ij the pair's mean) decides
+        // which particles see only their own size and what eq. (10) gives them; the
+        // evaluation must take eq. (10) there (tested 1e-12 relative) and the given
+        // density elsewhere (exactly)
+        let scene = Scene::from_yaml(SQUARE, std::path::Path::new("square.yaml"), &[]).unwrap();
+        let physics = Physics::from_scene(&scene).unwrap();
+        let p = Particles::lattice(&scene);
+        let n = p.mass.len();
+        let h = physics.kernel.h;
+        let coarse: Vec<bool> = p.positions.chunks_exact(2).map(|x| x[0] > 0.5).collect();
+        let mass: Vec<f64> = coarse
+            .iter()
+            .map(|&c| if c { 4.0 * 4e-4 } else { 4e-4 })
+            .collect();
+        let rho: Vec<f64> = (0..n).map(|i| 1.0 + 1e-3 * (i % 7) as f64).collect();
+        let nl = uniform_list(&p.positions, &physics, 3.0 * h).unwrap();
+        let vel = vec![0.0; 2 * n];
+        let state = State {
+            positions: &p.positions,
+            velocities: &vel,
+            mass: &mass,
+        };
+        let rule = TwoLevels::new(2, h, &coarse);
+        let f = evaluate(
+            &physics,
+            &rule,
+            &nl,
+            state,
+            DensityFrom::Integrated {
+                rho: &rho,
+                diffusion: 0.0,
+                summed_where_uniform: true,
+            },
+        );
+        let size = |i: usize| if coarse[i] { 2.0 * h } else { h };
+        let x = |i: usize| &p.positions[2 * i..2 * i + 2];
+        let mut flagged = 0;
+        for i in 0..n {
+            let mut own = true;
+            let mut sum = mass[i] * QuinticKernel::new(2, size(i)).w(0.0);
+            for j in (0..n).filter(|&j| j != i) {
+                let r = (0..2)
+                    .map(|a| {
+                        let d = (x(i)[a] - x(j)[a]).abs();
+                        d.min(1.0 - d).powi(2)
+                    })
+                    .sum::<f64>()
+                    .sqrt();
+                let hij = 0.5 * (size(i) + size(j));
+                if r < 3.0 * hij {
+                    own &= coarse[i] == coarse[j];
+                    sum += mass[j] * QuinticKernel::new(2, hij).w(r);
+                }
+            }
+            assert_eq!(f.summed[i], own, "particle {i} at {:?}", x(i));
+            if own {
+                flagged += 1;
+                assert!(
+                    (f.density[i] - sum).abs() < 1e-12 * sum,
+                    "particle {i}: {} against eq. (10) {sum}",
+                    f.density[i]
+                );
+            } else {
+                assert_eq!(f.density[i], rho[i], "particle {i}");
+            }
+        }
+        // the interface bands (x = 0 and 0.5) are 3 h_ij = 4.5 h wide on either side
+        assert!(flagged > n / 2 && flagged < n, "{flagged} of {n}");
     }
 
     #[test]

@@ -292,13 +292,16 @@ pub struct MultiResolution {
     /// How the density is found (default `continuity`): `summation` is eq. (10) at every
     /// evaluation, as in single resolution, which is several percent off where kernels of
     /// two lengths meet but follows the particles exactly where all are of one size (an
-    /// experiment that separates the density's formulation from the rest of the solver).
+    /// experiment that separates the density's formulation from the rest of the solver);
+    /// `hybrid` is eq. (10) where a particle's support is of one size and the continuity
+    /// equation near the interface ([`DualDensity`]).
     #[serde(default)]
     pub density: DualDensity,
     /// With the continuity density in a fluid that fills its box (no free surface), scale
     /// the densities after each reset by eq. (11) so that the fluid's volume
     /// `sum_i m_i / rho_i` is `M / rho0`, the volume it fills (default `true`). Eq. (11)
-    /// is normalised, so it keeps whatever mean the continuity equation drifted to.
+    /// is normalised, so it keeps whatever mean the continuity equation drifted to. Not
+    /// with `density: hybrid`, whose eq. (10) away from the interface holds the volume.
     #[serde(default = "default_true")]
     pub conserve_volume: bool,
     /// The continuity density's diffusion coefficient `delta` (Molteni & Colagrossi 2009):
@@ -341,6 +344,10 @@ pub enum DualDensity {
     Continuity,
     /// Eq. (10) at every evaluation.
     Summation,
+    /// Eq. (10) at every evaluation at each particle whose support holds only particles
+    /// of its own size (walls count as fine), where it is the particles' own density; the
+    /// continuity equation, with its resets, at the others (near the interface).
+    Hybrid,
 }
 
 fn default_every() -> u64 {

@@ -1,0 +1,37 @@
+# cylinder2d_turek_dual.yaml (the box round the disc) with the hybrid density: eq. (10) at
+# each particle whose support is of one size, the continuity equation near the interface
+# (multi_resolution.density: hybrid; an experiment of issue 12, docs/experiments.md, stop 35).
+name: cylinder2d_turek_dual_hybrid
+box: [2.706, 0.41]
+periodic: [true, false]
+dx: 0.01025
+fluid:
+  density: 1.0
+  viscosity: 0.001
+  sound_speed: 15.0
+  gamma: 1.0
+  background_pressure: 0.0
+transport_velocity:
+  time_scale: 0.5
+walls:
+  - {kind: side, axis: 1, side: low}
+  - {kind: side, axis: 1, side: high}
+  - {kind: disc, centre: [0.2, 0.2], radius: 0.05}
+damping:
+  axis: 0
+  span: [2.2, 2.706]
+  rate: 400.0
+  target: {kind: parabolic, mean_velocity: 1.0, across: 1}
+  ramp: 1.0
+multi_resolution:
+  density: hybrid
+  fine_region:
+    - {kind: box, lo: [0.0, 0.05], hi: [1.0, 0.36]}
+    - {kind: box, lo: [2.5, 0.05], hi: [2.706, 0.36]}
+  every: 1
+  hysteresis: 1.0
+position_noise: 0.1
+t_end: 8.0
+dt: 0.000125
+output:
+  every: 400
