@@ -431,6 +431,7 @@ fn dual_resolution_scene_errors_name_the_key() {
             "multi_resolution.density_diffusion",
         ),
         ("multi_resolution.density_reset=eq10", "density_reset"),
+        ("multi_resolution.density=mixed", "density"),
     ] {
         let e = Scene::load(&path, &[ov.to_string()])
             .unwrap_err()
@@ -859,4 +860,32 @@ fn the_local_summation_reset_takes_the_particles_own_density() {
         rms_local < 0.75 * rms_eq11 && worst_local < 0.75 * worst_eq11,
         "{rms_local} {rms_eq11} {worst_local} {worst_eq11}"
     );
+}
+
+#[test]
+fn the_hybrid_density_all_fine_is_the_summation_run() {
+    // with every particle of one size (walls are fine) the hybrid density is eq. (10) at
+    // every particle and every evaluation: the run is the summation run to the bit,
+    // across three resets of the continuity density it carries beside (tested: exact)
+    let run = |density: &str| {
+        let scene = common::scene(
+            "cylinder2d_turek_dual_allfine",
+            &[
+                "dx=0.0205",
+                "dt=0.00025",
+                &format!("multi_resolution.density={density}"),
+            ],
+        );
+        let mut sim = DualSimulation::new(&scene, &common::cpu()).unwrap();
+        for _ in 0..70 {
+            sim.advance().unwrap_or_else(|e| panic!("{e}"));
+        }
+        let s = sim.state();
+        (s.particles.positions, s.particles.velocities)
+    };
+    let (x_sum, v_sum) = run("summation");
+    let (x_hyb, v_hyb) = run("hybrid");
+    assert!(v_sum.iter().any(|&v| v != 0.0), "the flow did not start");
+    assert_eq!(x_sum, x_hyb, "positions");
+    assert_eq!(v_sum, v_hyb, "velocities");
 }
