@@ -765,6 +765,7 @@ fn the_continuity_density_keeps_the_volume_of_a_confined_fluid() {
             &[
                 "dx=0.0205",
                 "dt=0.00025",
+                "multi_resolution.density=continuity",
                 "multi_resolution.density_reset=normalised",
                 &format!("multi_resolution.conserve_volume={conserve}"),
             ],
@@ -820,6 +821,7 @@ fn the_local_summation_reset_takes_the_particles_own_density() {
             &[
                 "dx=0.0205",
                 "dt=0.00025",
+                "multi_resolution.density=continuity",
                 &format!("multi_resolution.density_reset={reset}"),
             ],
         );

@@ -4,8 +4,11 @@
 # the damping zone's last stretch, x in [2.5, 2.706] with the same y, where the coarse
 # inflow splits before it re-enters at x = 0 (the zone relaxes the splits' disorder); coarse
 # particles (2 dx = 0.0205) elsewhere: 0.34 of the channel's area is fine. The wake merges as
-# it leaves the box at x = 1.0. The walls' particles are fine. `tradeoff --case wake`
-# compares it with fine-only and coarse-only runs of cylinder2d_turek.yaml.
+# it leaves the box at x = 1.0. The walls' particles are fine. The density is the hybrid
+# one: eq. (10) wherever a particle's support is of one size, the continuity equation (reset
+# by eq. 11) near the interface and at coarse particles by the walls (docs/equations.md).
+# `tradeoff --case wake` compares it with fine-only and coarse-only runs of
+# cylinder2d_turek.yaml.
 name: cylinder2d_turek_dual
 box: [2.706, 0.41]
 periodic: [true, false]
@@ -29,6 +32,7 @@ damping:
   target: {kind: parabolic, mean_velocity: 1.0, across: 1}
   ramp: 1.0
 multi_resolution:
+  density: hybrid
   fine_region:
     - {kind: box, lo: [0.0, 0.05], hi: [1.0, 0.36]}
     - {kind: box, lo: [2.5, 0.05], hi: [2.706, 0.36]}

@@ -1,8 +1,9 @@
 # cylinder2d_turek.yaml on the dual-resolution solver with everything fine (dx = 0.01025):
-# the same particles as the fine-only run, the dual solver's density (the continuity
-# equation, reset by eq. 11; the single-resolution solver sums it). `tradeoff --case wake`
-# runs it as the second reference, which separates what the resolution changes from what
-# the density formulation does.
+# the same particles as the fine-only run and the dual solver's density, the hybrid one
+# (eq. 10 wherever a particle's support is of one size, which all fine is everywhere: this
+# run is the dual solver on eq. 10, tests/sph_dual.rs). `tradeoff --case wake` runs it as
+# the second reference, which separates what the resolution changes from what the rest of
+# the dual solver (its pair weight, the passes' machinery) does.
 name: cylinder2d_turek_dual_allfine
 box: [2.706, 0.41]
 periodic: [true, false]
@@ -26,6 +27,7 @@ damping:
   target: {kind: parabolic, mean_velocity: 1.0, across: 1}
   ramp: 1.0
 multi_resolution:
+  density: hybrid
   fine_region:
     - {kind: band, axis: 1, lo: 0.0, hi: 0.41}
   every: 1
