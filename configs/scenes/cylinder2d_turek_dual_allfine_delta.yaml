@@ -1,3 +1,4 @@
+# On the continuity density, which the dual scenes it varies had until stop 35 (now hybrid).
 # cylinder2d_turek_dual_allfine.yaml with the density diffusion term of Molteni & Colagrossi
 # (delta = 0.1) in the continuity equation: multi_resolution.density_diffusion (an experiment of
 # issue 12, docs/experiments.md).

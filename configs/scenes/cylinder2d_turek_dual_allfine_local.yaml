@@ -1,3 +1,4 @@
+# On the continuity density, which the dual scenes it varies had until stop 35 (now hybrid).
 # cylinder2d_turek_dual_allfine.yaml with the density reset by eq. (10) where a particle's
 # neighbours are all of its size (here: everywhere), eq. (11) elsewhere: multi_resolution.density_reset
 # local_summation (an experiment of issue 12, docs/experiments.md).

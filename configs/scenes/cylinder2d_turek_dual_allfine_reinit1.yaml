@@ -1,3 +1,4 @@
+# On the continuity density, which the dual scenes it varies had until stop 35 (now hybrid).
 # cylinder2d_turek_dual_allfine.yaml with the density reset by eq. (11) at every step
 # (multi_resolution.density_reinit = 1, against 20): an experiment on why the dual solver
 # barely sheds (docs/experiments.md, stop 32). `validate --case cylinder --cylinder

@@ -1,3 +1,4 @@
+# On the continuity density, which the dual scenes it varies had until stop 35 (now hybrid).
 # cylinder2d_turek_dual_allfine.yaml with the density by summation (eq. 10) at every
 # evaluation instead of the continuity equation reset by eq. (11): with every particle of
 # one size the summation is exact, so this run separates the dual solver's density
