@@ -4,9 +4,7 @@
 # (0.04) elsewhere: 0.38 of the channel's area is fine. Wake particles merge as they leave
 # the box downstream and split as the periodic channel brings them back upstream of the
 # disc. The walls' particles are fine, five layers deep (a coarse particle meets them with
-# h_ij = 1.5 h). The density is the hybrid one: eq. (10) wherever a particle's support is
-# of one size, the continuity equation near the interface and at coarse particles by the
-# walls. `tradeoff --case wake` compares it with fine-only and coarse-only runs of
+# h_ij = 1.5 h). `tradeoff --case wake` compares it with fine-only and coarse-only runs of
 # cylinder2d.yaml.
 name: cylinder2d_dual
 box: [2.4, 0.8]
@@ -27,7 +25,6 @@ walls:
   - {kind: side, axis: 1, side: high}
   - {kind: disc, centre: [0.6, 0.4], radius: 0.1}
 multi_resolution:
-  density: hybrid
   fine_region:
     - {kind: box, lo: [0.3, 0.12], hi: [1.6, 0.68]}
   every: 1

@@ -1,7 +1,8 @@
 # cylinder2d.yaml on the dual-resolution solver with everything fine (dx = 0.02): the same
-# particles as the fine-only run and the dual solver's hybrid density, which all fine is
-# eq. (10) everywhere. `tradeoff --case wake` runs it as the second reference, which
-# separates what the resolution changes from what the rest of the dual solver does.
+# particles as the fine-only run, the dual solver's density (the continuity equation,
+# reset by eq. 11; the single-resolution solver sums it). `tradeoff --case wake` runs it as
+# the second reference, which separates what the resolution changes from what the density
+# formulation does.
 name: cylinder2d_dual_allfine
 box: [2.4, 0.8]
 periodic: [true, false]
@@ -21,7 +22,6 @@ walls:
   - {kind: side, axis: 1, side: high}
   - {kind: disc, centre: [0.6, 0.4], radius: 0.1}
 multi_resolution:
-  density: hybrid
   fine_region:
     - {kind: band, axis: 1, lo: 0.0, hi: 0.8}
   every: 1

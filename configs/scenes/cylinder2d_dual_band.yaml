@@ -4,9 +4,8 @@
 # fine all the way round the periodic channel, so it comes back to the disc as it does in
 # the fine-only run; with the fine region a box round the disc and its near wake
 # (cylinder2d_dual.yaml) the coarse region filters the wake before it comes back, and the
-# disc sees another inflow. The density is the hybrid one (cylinder2d_dual.yaml).
-# `tradeoff --case wake` compares both with fine-only and coarse-only runs of
-# cylinder2d.yaml.
+# disc sees another inflow. `tradeoff --case wake` compares both with fine-only and
+# coarse-only runs of cylinder2d.yaml.
 name: cylinder2d_dual_band
 box: [2.4, 0.8]
 periodic: [true, false]
@@ -26,7 +25,6 @@ walls:
   - {kind: side, axis: 1, side: high}
   - {kind: disc, centre: [0.6, 0.4], radius: 0.1}
 multi_resolution:
-  density: hybrid
   fine_region:
     - {kind: band, axis: 1, lo: 0.12, hi: 0.68}
   every: 1
