@@ -346,7 +346,10 @@ pub enum DualDensity {
     Summation,
     /// Eq. (10) at every evaluation at each particle whose support holds only particles
     /// of its own size (walls count as fine), where it is the particles' own density; the
-    /// continuity equation, with its resets, at the others (near the interface).
+    /// continuity equation, with its resets, at the others (near the interface). The
+    /// Turek channel's dual scenes take it; in the periodic channel with the interface
+    /// along its whole length (`cylinder2d_dual_band.yaml`) it reached speeds of 4 to 5 U
+    /// and stopped on the time-step bound (docs/experiments.md, stop 35).
     Hybrid,
 }
 
