@@ -199,7 +199,7 @@ pub enum DensityFrom<'a, T> {
         /// Eq. (10) instead, at the evaluated positions, at each fluid particle whose
         /// support holds only particles of its own size (walls included): there eq. (10)
         /// is the particles' own density, while the integrated one drifts from it
-        /// ([`Forces::summed`] flags them; their rate is returned all the same).
+        /// ([`Forces::summed`] flags them; their rate is not computed and is zero).
         summed_where_uniform: bool,
     },
 }
@@ -426,9 +426,9 @@ fn evaluate_d<T: Real, R: PairRule<T>, const D: usize>(
         }),
     };
     let acceleration = momentum::<T, R, D>(physics, rule, nl, &pairs, state, &fields);
-    let density_rate = given
-        .is_some()
-        .then(|| continuity::<T, R, D>(rule, nl, &pairs, state, &fields, first, diffusion));
+    let density_rate = given.is_some().then(|| {
+        continuity::<T, R, D>(rule, nl, &pairs, state, &fields, first, diffusion, &summed)
+    });
     let wall_force = match (measure, &moving) {
         (true, Some((w, _))) => {
             wall_forces::<T, R, D>(physics, rule, nl, &pairs, state, &fields, w)
@@ -537,6 +537,10 @@ fn summation_where_uniform<T: Real, R: PairRule<T>, const D: usize>(
 /// of the density (Morris's form) that damps the particle-scale noise the integrated
 /// density accumulates, zero on a uniform density; a wall neighbour enters with the
 /// density the wall pass extrapolated. Its total `sum_i V_i D_i` vanishes pair by pair.
+///
+/// The particles flagged in `summed` (empty: none) took eq. (10) this evaluation; their
+/// rate is left zero.
+#[allow(clippy::too_many_arguments)]
 fn continuity<T: Real, R: PairRule<T>, const D: usize>(
     rule: &R,
     nl: &NeighborList,
@@ -545,6 +549,7 @@ fn continuity<T: Real, R: PairRule<T>, const D: usize>(
     fields: &Fields<'_, T>,
     first: usize,
     diffusion: T,
+    summed: &[bool],
 ) -> Vec<T> {
     let vel = state.velocities;
     let mut rate = vec![T::zero(); state.mass.len()];
@@ -552,6 +557,9 @@ fn continuity<T: Real, R: PairRule<T>, const D: usize>(
         .par_iter_mut()
         .enumerate()
         .for_each(|(i, out)| {
+            if summed.get(i).copied().unwrap_or(false) {
+                return;
+            }
             let mut sum = T::zero();
             let mut diffused = T::zero();
             for &j in nl.senders_of(i) {
