@@ -27,6 +27,8 @@
 //! ```
 #![warn(missing_docs)]
 
+/// Solid bodies as geometry: the signed distance to a disc, sphere or block and its normal.
+pub mod body;
 /// Errors of box construction and neighbour search.
 pub mod error;
 /// The body force of a scene, for the solver and the learned simulator alike.
@@ -42,6 +44,7 @@ pub mod tensor;
 /// The padded `GraphsTuple` of the learned simulator, built on the host, used on a device.
 pub mod tuple;
 
+pub use body::{SolidBody, Surface};
 pub use error::{GraphsError, Slots};
 pub use force::BodyForce;
 pub use geometry::{PeriodicBox, min_image, min_image_within};
