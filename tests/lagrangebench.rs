@@ -575,3 +575,120 @@ fn a_walled_dataset_types_its_wall_particles_as_lagrangebench() {
         );
     }
 }
+
+/// A scene's solid body (the cylinder) reaches the dataset's metadata in both layouts and
+/// the learned simulator's features, as the geometry the solver built its wall particles
+/// from: every wall particle of the disc lies inside it, within the wall's thickness of
+/// its surface, and every fluid particle outside it.
+#[test]
+fn a_body_in_the_scene_is_in_the_dataset_and_the_features() {
+    use mrflow_data::trajectory::FLUID;
+    use mrflow_graphs::SolidBody;
+    let src = temp_dir("body-src");
+    let scene = mrflow_sph::Scene::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenes/cylinder2d.yaml"),
+        &[
+            "dx=0.05".into(),
+            "t_end=0.05".into(),
+            "output.every=10".into(),
+        ],
+    )
+    .unwrap();
+    let device = burn::tensor::Device::flex();
+    mrflow_app::simulate::run_scene(
+        &scene,
+        &mrflow_app::simulate::RunOptions::new(&src, &device),
+    )
+    .unwrap();
+    let disc = SolidBody::Disc {
+        centre: vec![0.6, 0.4],
+        radius: 0.1,
+    };
+    let mut ours = mrflow_data::mrflow::read(&src, [0.5, 0.25], 3).unwrap();
+    assert_eq!(ours.meta.bodies, vec![disc.clone()]);
+    // the geometry the solver used: fluid outside, the disc's wall particles inside it
+    let bx = ours.meta.periodic_box().unwrap();
+    let seq = &ours.train.sequences[0];
+    let thickness = 3.0 * scene.h_factor * scene.dx;
+    let (mut fluid, mut in_disc) = (0, 0);
+    for (i, &t) in seq.particle_type.iter().enumerate() {
+        let x = [seq.positions[2 * i] as f64, seq.positions[2 * i + 1] as f64];
+        let d = disc.surface(&x, &bx).distance;
+        if t == FLUID {
+            assert!(
+                d > 0.0,
+                "fluid particle {i} at {x:?} is {d} inside the disc"
+            );
+            fluid += 1;
+        } else if x[1] > 0.0 && x[1] < 0.8 {
+            // not behind the channel's sides: the disc's
+            assert!(
+                d < 0.0 && d > -thickness - 1e-6,
+                "wall particle {i} at {x:?}: {d} from the disc's surface"
+            );
+            in_disc += 1;
+        }
+    }
+    assert!(
+        fluid > 0 && in_disc > 0,
+        "{fluid} fluid, {in_disc} disc wall particles"
+    );
+    // the LagrangeBench layout carries it
+    ours.meta.stats = Some(mrflow_data::window::statistics(&ours.meta, &ours.train).unwrap());
+    let out = temp_dir("body-lb");
+    write(&out, &ours).unwrap();
+    let text = std::fs::read_to_string(out.join(METADATA)).unwrap();
+    assert!(text.contains("\"mrflow_bodies\""), "{text}");
+    assert_eq!(read(&out).unwrap(), ours);
+    // and the features of a model trained on it: three more node features for the disc
+    let cfg = mrflow_learn::RunConfig::from_yaml(
+        &format!(
+            "data:\n  source: {{format: mrflow, path: {}, split: [0.5, 0.25]}}\nmodel: {{latent: 16, hidden_layers: 1, processor: {{kind: shared, steps: 1}}}}\nschedule: {{steps: 2, checkpoint_every: 2, log_every: 1, validate_every: 0}}\n",
+            src.display()
+        ),
+        Path::new("inline.yaml"),
+        &[],
+    )
+    .unwrap();
+    let run = temp_dir("body-train");
+    let s = train_quietly(&cfg, &run, &device);
+    assert!(s.last_loss.is_finite(), "{}", s.last_loss);
+    let spec = mrflow_learn::ModelSpec::read(&run).unwrap();
+    assert_eq!(spec.features.bodies, vec![disc]);
+    let without = mrflow_layers::featurize::Features {
+        bodies: vec![],
+        ..spec.features.clone()
+    };
+    assert_eq!(spec.features.node_width(), without.node_width() + 3);
+    // rollouts with them: the fused CPU engine and Burn's operations alike
+    let mut sim = mrflow_learn::LearnedSimulator::load(
+        &run,
+        &mrflow_learn::RunDir::new(&run).weights(2),
+        &device,
+    )
+    .unwrap();
+    let seq = &ours.train.sequences[0];
+    let t = sim.input_frames();
+    let len = seq.n_particles * 2;
+    let mut roll = |engine| {
+        sim.engine = engine;
+        sim.rollout(
+            &seq.positions[..t * len],
+            &seq.particle_type,
+            3,
+            &device,
+            |_| (),
+        )
+        .unwrap()
+    };
+    let (burn, fused) = (
+        roll(mrflow_learn::Engine::Burn),
+        roll(mrflow_learn::Engine::Fused),
+    );
+    let worst = burn
+        .iter()
+        .zip(&fused)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "engines differ by {worst}");
+}

@@ -5,7 +5,7 @@
 //! every stage needs (box, periodicity, time between frames, connectivity radius, the
 //! body force and, where the source carries them, its normalisation statistics).
 
-use mrflow_graphs::{BodyForce, PeriodicBox};
+use mrflow_graphs::{BodyForce, PeriodicBox, SolidBody};
 use serde::{Deserialize, Serialize};
 
 use crate::error::DataError;
@@ -47,6 +47,11 @@ pub struct DatasetMeta {
     /// Body force per unit mass, if the scene has one (LagrangeBench keeps it in a
     /// separate `force.py`; mrflow datasets in their metadata).
     pub external_force: Option<BodyForce>,
+    /// The solid bodies inside the fluid (the scene's disc, sphere and block walls; the
+    /// box's sides are its open axes), whose distances the featurizer reads. Empty when the
+    /// scene has none or the source does not say (LagrangeBench's files).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bodies: Vec<SolidBody>,
     /// Statistics the source shipped (LagrangeBench's `vel_*`/`acc_*`), if any.
     pub stats: Option<Normalisation>,
 }
@@ -63,7 +68,8 @@ impl DatasetMeta {
     }
 
     /// The first of the keys that make the scene of a dataset (`dim`, `dt_frame`, `dx`,
-    /// `connectivity_radius`, `box`: bounds and periodic axes) in which `other` differs from
+    /// `connectivity_radius`, `box`: bounds and periodic axes, `walls`: the solid bodies,
+    /// compared exactly) in which `other` differs from
     /// `self`, numbers to `rel` relative: the key, `self`'s value and `other`'s.
     pub fn scene_difference(
         &self,
@@ -99,6 +105,14 @@ impl DatasetMeta {
                 "box",
                 format!("{:?} periodic {:?}", self.bounds, self.periodic),
                 format!("{:?} periodic {:?}", other.bounds, other.periodic),
+            ));
+        }
+        if self.bodies != other.bodies {
+            // the featurizer reads one set of bodies for the whole dataset
+            return Some((
+                "walls",
+                format!("bodies {:?}", self.bodies),
+                format!("bodies {:?}", other.bodies),
             ));
         }
         None

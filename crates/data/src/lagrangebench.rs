@@ -26,6 +26,9 @@
 //!   ship one for the dam break (gravity), which therefore reads as `None` here. A key
 //!   `mrflow_external_force` (written by [`write`] for forces LagrangeBench has no `case`
 //!   for) takes precedence;
+//! - `bodies` are `mrflow_bodies` (written by [`write`] for scenes with solid bodies inside
+//!   the fluid, [`SolidBody`]s; LagrangeBench's own files describe walls by their particles
+//!   only), none when absent;
 //! - `stats` come from `vel_mean`/`vel_std`/`acc_mean`/`acc_std` when all four are present.
 //!
 //! Groups are read in sorted name order (h5py's order, which LagrangeBench uses).
@@ -53,7 +56,7 @@ use std::path::{Path, PathBuf};
 
 use hdf5_metno as hdf5;
 use hdf5_metno::types::TypeDescriptor;
-use mrflow_graphs::BodyForce;
+use mrflow_graphs::{BodyForce, PeriodicBox, SolidBody};
 use mrflow_io::{Format, Invalid, Validate};
 use ndarray::{ArrayView1, ArrayView3};
 use serde::{Deserialize, Deserializer};
@@ -72,6 +75,9 @@ pub const FORCE_PY: &str = "force.py";
 
 /// Key under which [`write()`] stores a force LagrangeBench has no `case` for.
 pub const MRFLOW_FORCE_KEY: &str = "mrflow_external_force";
+
+/// Key under which [`write()`] stores the solid bodies of a scene.
+pub const MRFLOW_BODIES_KEY: &str = "mrflow_bodies";
 
 /// The three splits in file order.
 const SPLITS: [SplitName; 3] = [SplitName::Train, SplitName::Valid, SplitName::Test];
@@ -123,6 +129,10 @@ pub struct LagrangeBenchMeta {
     /// A force LagrangeBench has no `case` for, written by mrflow (takes precedence).
     #[serde(default, rename = "mrflow_external_force")]
     pub mrflow_external_force: Option<BodyForce>,
+    /// The solid bodies inside the fluid, written by mrflow for scenes that have them
+    /// (LagrangeBench's files describe walls by their particles only).
+    #[serde(default, rename = "mrflow_bodies")]
+    pub mrflow_bodies: Vec<SolidBody>,
 }
 
 fn one() -> usize {
@@ -182,6 +192,7 @@ impl LagrangeBenchMeta {
             dx: self.dx,
             connectivity_radius: self.default_connectivity_radius,
             external_force: self.external_force(),
+            bodies: self.mrflow_bodies.clone(),
             stats: self.stats(),
         }
     }
@@ -239,11 +250,37 @@ impl Validate for LagrangeBenchMeta {
         if let Some(f) = self.external_force() {
             f.validate(dim).map_err(|e| e.within(MRFLOW_FORCE_KEY))?;
         }
+        self.validate_bodies()?;
         self.validate_stats()
     }
 }
 
 impl LagrangeBenchMeta {
+    /// The bodies, in the box, for distances up to the connectivity radius.
+    fn validate_bodies(&self) -> Result<(), Invalid> {
+        if self.mrflow_bodies.is_empty() {
+            return Ok(());
+        }
+        let dim = self.dim;
+        let bx = PeriodicBox::new(
+            self.bounds[..dim].iter().map(|b| b[0]).collect(),
+            self.bounds[..dim].iter().map(|b| b[1]).collect(),
+            self.periodic_boundary_conditions[..dim].to_vec(),
+        )
+        .map_err(|e| {
+            Invalid::new(
+                MRFLOW_BODIES_KEY,
+                format!("dim = {dim}"),
+                format!("bodies need a 2D or 3D box: {e}"),
+            )
+        })?;
+        for (k, b) in self.mrflow_bodies.iter().enumerate() {
+            b.validate(&bx, self.default_connectivity_radius)
+                .map_err(|e| e.within(&format!("{MRFLOW_BODIES_KEY}[{k}]")))?;
+        }
+        Ok(())
+    }
+
     /// The four statistics: all or none, `dim` finite entries each.
     fn validate_stats(&self) -> Result<(), Invalid> {
         let dim = self.dim;
@@ -616,6 +653,7 @@ fn validate_for_write(ds: &LearnDataset) -> Result<(), DataError> {
         acc_mean: m.stats.as_ref().map(|s| s.acceleration.mean.clone()),
         acc_std: m.stats.as_ref().map(|s| s.acceleration.std.clone()),
         mrflow_external_force: m.external_force.clone(),
+        mrflow_bodies: m.bodies.clone(),
     };
     let unusable = |what: String, reason: String| DataError::Unusable { what, reason };
     lb.validate().map_err(|e| {
@@ -775,6 +813,9 @@ fn metadata_json(ds: &LearnDataset) -> Value {
         obj.insert("vel_std".into(), json!(s.velocity.std));
         obj.insert("acc_mean".into(), json!(s.acceleration.mean));
         obj.insert("acc_std".into(), json!(s.acceleration.std));
+    }
+    if !m.bodies.is_empty() {
+        obj.insert(MRFLOW_BODIES_KEY.into(), json!(m.bodies));
     }
     match &m.external_force {
         Some(BodyForce::ReversePoiseuille { magnitude }) => {
@@ -941,6 +982,25 @@ mod tests {
         obj.insert("dim".into(), json!(3));
         let err = meta_from_json(&obj).expect_err("bounds too short");
         assert!(format!("{err:#}").contains("dim = 3"), "{err:#}");
+        // a body: its key and number; one too large for the periodic x axis of length 1
+        let disc = |r: f64| {
+            format!(
+                ", \"mrflow_bodies\": [{{\"kind\": \"disc\", \"centre\": [0.5, 1.0], \"radius\": {r}}}]"
+            )
+        };
+        let m = meta_from_json(&meta_json(&disc(0.2))).expect("valid");
+        assert_eq!(
+            m.bodies,
+            vec![SolidBody::Disc {
+                centre: vec![0.5, 1.0],
+                radius: 0.2
+            }]
+        );
+        let err = meta_from_json(&meta_json(&disc(-0.2))).expect_err("negative radius");
+        assert_eq!(err.key(), Some("mrflow_bodies[0].radius"), "{err}");
+        let err = meta_from_json(&meta_json(&disc(0.49))).expect_err("too large");
+        assert_eq!(err.key(), Some("mrflow_bodies[0].radius"), "{err}");
+        assert!(err.to_string().contains("periodic axis 0"), "{err}");
     }
 
     #[test]
@@ -955,6 +1015,16 @@ mod tests {
             external_force: Some(BodyForce::Constant {
                 acceleration: vec![0.0, -9.81],
             }),
+            bodies: vec![
+                SolidBody::Disc {
+                    centre: vec![0.5, 1.0],
+                    radius: 0.2,
+                },
+                SolidBody::Block {
+                    lo: vec![0.1, 2.0],
+                    hi: vec![0.3, 2.5],
+                },
+            ],
             stats: Some(Normalisation {
                 velocity: AxisStats {
                     mean: vec![1e-10, -3.3e-7],
@@ -1004,6 +1074,7 @@ mod tests {
             dx: 0.025,
             connectivity_radius: 0.036,
             external_force: Some(BodyForce::ReversePoiseuille { magnitude: 1.0 }),
+            bodies: vec![],
             stats: None,
         };
         let src = force_py(&meta).expect("a force");

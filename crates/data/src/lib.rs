@@ -26,7 +26,7 @@
 //! let split = Split { sequences: vec![Sequence { positions, particle_type: vec![0], n_frames: 8, n_particles: 1, external_force: None }] };
 //! let meta = DatasetMeta {
 //!     dim: 2, bounds: vec![[0.0, 1.0]; 2], periodic: vec![true; 2], dt: 1.0, dx: 0.1,
-//!     connectivity_radius: 0.15, external_force: None, stats: None,
+//!     connectivity_radius: 0.15, external_force: None, bodies: vec![], stats: None,
 //! };
 //! assert_eq!(windows(&split, 6)?.len(), 2); // frames 0..6 -> 6 and 1..7 -> 7
 //! let stats = statistics(&meta, &split)?;

@@ -728,6 +728,7 @@ mod tests {
                 dx: dx as f64,
                 connectivity_radius: 1.5 * dx as f64,
                 external_force: Some(BodyForce::ReversePoiseuille { magnitude: 1.0 }),
+                bodies: vec![],
                 stats: None,
             },
             train: Split {

@@ -76,6 +76,10 @@ pub fn read_one(dir: &Path) -> Result<(DatasetMeta, Trajectory), DataError> {
         path: meta_path.clone(),
         reason: format!("scene.body_force: {e}"),
     })?;
+    let bodies = meta.bodies().map_err(|(key, reason)| DataError::Format {
+        path: meta_path.clone(),
+        reason: format!("{key}: {reason}"),
+    })?;
     let learn = DatasetMeta {
         dim,
         bounds: meta
@@ -89,6 +93,7 @@ pub fn read_one(dir: &Path) -> Result<(DatasetMeta, Trajectory), DataError> {
         dx: meta.dx,
         connectivity_radius: meta.connectivity_radius,
         external_force,
+        bodies,
         stats: None,
     };
     Ok((learn, traj))

@@ -22,7 +22,7 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use mrflow_graphs::BodyForce;
+use mrflow_graphs::{BodyForce, SolidBody};
 use ndarray::{Array1, Array2, Array3};
 use ndarray_npy::{NpzReader, NpzWriter};
 use serde::{Deserialize, Serialize};
@@ -107,6 +107,36 @@ impl Metadata {
             (None, Some(v)) if !v.is_null() => serde_json::from_value(v.clone()).map(Some),
             (None, _) => Ok(None),
         }
+    }
+
+    /// The solid bodies of the scene: its `walls` of kind `disc` (or `sphere`) and
+    /// `block`, as geometry (their slip condition dropped; the box's sides are not bodies).
+    ///
+    /// # Errors
+    /// When such a wall is not a valid shape (`walls[k]`, and why).
+    pub fn bodies(&self) -> Result<Vec<SolidBody>, (String, String)> {
+        let Some(walls) = self
+            .scene
+            .get("walls")
+            .and_then(serde_json::Value::as_array)
+        else {
+            return Ok(Vec::new());
+        };
+        let mut bodies = Vec::new();
+        for (k, w) in walls.iter().enumerate() {
+            let kind = w.get("kind").and_then(serde_json::Value::as_str);
+            if !matches!(kind, Some("disc" | "sphere" | "block")) {
+                continue;
+            }
+            let mut shape = w.clone();
+            if let Some(o) = shape.as_object_mut() {
+                o.remove("slip");
+            }
+            let body = serde_json::from_value(shape)
+                .map_err(|e| (format!("scene.walls[{k}]"), e.to_string()))?;
+            bodies.push(body);
+        }
+        Ok(bodies)
     }
 
     /// Reads `dir/metadata.json`.

@@ -337,6 +337,7 @@ mod tests {
             dx: 0.1,
             connectivity_radius: 0.15,
             external_force: None,
+            bodies: vec![],
             stats: None,
         }
     }

@@ -105,17 +105,18 @@ impl SolidBody {
                 }
             }
         }
+        let (key, value) = match self {
+            Self::Disc { radius, .. } => ("radius", radius.to_string()),
+            Self::Block { hi, .. } => ("hi", format!("{hi:?}")),
+        };
         let (_, half) = self.centre_and_half();
-        for a in 0..dim {
+        for (a, h) in half.iter().enumerate() {
             let limit = 0.5 * bx.lengths()[a];
-            let span = half[a] + reach;
+            let span = h + reach;
             Invalid::check(
                 !bx.periodic()[a] || span <= limit,
-                match self {
-                    Self::Disc { .. } => "radius",
-                    Self::Block { .. } => "hi",
-                },
-                format!("{:?}", self.centre_and_half().1),
+                key,
+                &value,
                 format!(
                     "half the body's extent plus the reach {reach} is {span}, more than half \
                      the periodic axis {a} ({limit}): its nearest image is not the nearest \
@@ -425,8 +426,8 @@ mod tests {
                 // sampled nearest point may be on either: not checked)
                 if best_d > 0.05 && !(inside && two_faces_as_near(&body, &x[..dim], &bx, 0.01)) {
                     let sign = if inside { -1.0 } else { 1.0 };
-                    for a in 0..dim {
-                        let want = sign * best[a] / best_d;
+                    for (a, b) in best.iter().enumerate().take(dim) {
+                        let want = sign * b / best_d;
                         assert!(
                             (s.normal[a] - want).abs() < 2.0 * spacing / best_d,
                             "{body:?} at {x:?}: normal {:?} vs {want} on axis {a}",

@@ -8,7 +8,13 @@
 //! dataset has more than one type; a one-hot resolution when the scene is multi-resolution;
 //! the external force when the scene has one; `ln s`, the graph's speed scale, when the
 //! inputs are read in units of the graph's speed; the clipped distances to the box's faces
-//! along open (non-periodic) axes only, i.e. only when the scene has walls. Edges: the
+//! along open (non-periodic) axes only, i.e. only when the scene has walls; and for each
+//! solid body inside the fluid (a disc, sphere or block wall: [`SolidBody`], the geometry the
+//! solver's walls are made of) the signed distance `d` to its surface (nearest periodic
+//! image, negative inside) as `clip(d / R, -1, 1)` and the surface's outward normal at its
+//! nearest point weighted by `1 - |clip(d / R, -1, 1)|`: one at the surface, zero from `R`
+//! away, so that, like the faces', these features say nothing about a particle more than
+//! `R` from the body and are continuous in its position. Edges: the
 //! minimum-image displacement `(x_s - x_r) / R` and its norm. Velocities and displacements
 //! are differences, so the features are invariant under translation; those built from
 //! distances are invariant under rotation as well.
@@ -16,7 +22,7 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use mrflow_graphs::{BoxRows, GraphsTuple, SPEED_SCALE_FLOOR};
+use mrflow_graphs::{BoxRows, GraphsTuple, SPEED_SCALE_FLOOR, SolidBody};
 
 /// Which features to build, decided from the dataset.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,6 +47,10 @@ pub struct Features {
     pub bounds: Vec<[f64; 2]>,
     /// Periodic axes; the others are walls and get distance features.
     pub periodic: Vec<bool>,
+    /// Solid bodies inside the fluid; each gives `dim + 1` node features (see the module
+    /// documentation). Default: none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bodies: Vec<SolidBody>,
     /// Connectivity radius `R` (length units).
     pub radius: f64,
     /// Speed scaling: the training data's mean frame speed `c` (frame units,
@@ -73,7 +83,14 @@ impl Features {
         if self.speed_reference.is_some() {
             w += 1;
         }
-        w + 2 * self.open_axes().len()
+        w + 2 * self.open_axes().len() + self.bodies.len() * (self.dim + 1)
+    }
+
+    /// The box as tensor rows on `device` (for the minimum image).
+    fn box_rows(&self, device: &Device, dtype: burn::tensor::DType) -> BoxRows {
+        let lo: Vec<f64> = self.bounds.iter().map(|b| b[0]).collect();
+        let lengths: Vec<f64> = self.bounds.iter().map(|b| b[1] - b[0]).collect();
+        BoxRows::from_parts(&lo, &lengths, &self.periodic, device, dtype)
     }
 
     /// Width of the edge features: displacement and distance.
@@ -252,6 +269,17 @@ impl Features {
                 parts.push(to_hi);
             }
         }
+        if !self.bodies.is_empty() {
+            let x = g.current_position(); // [n, d]
+            let rows = self.box_rows(&device, x.dtype());
+            for body in &self.bodies {
+                let (distance, normal) = body.surface_rows(x.clone(), &rows);
+                let near = (distance / self.radius).clamp(-1.0, 1.0); // [n, 1]
+                let weight = near.clone().abs().neg() + 1.0;
+                parts.push(near);
+                parts.push(normal * weight);
+            }
+        }
         if parts.len() == 1 {
             parts.pop().expect("one part")
         } else {
@@ -268,10 +296,7 @@ impl Features {
         let device = x.device();
         let xs = x.clone().select(0, g.senders.clone()); // [e, d]
         let xr = x.select(0, g.receivers.clone()); // [e, d]
-        let lo: Vec<f64> = self.bounds.iter().map(|b| b[0]).collect();
-        let lengths: Vec<f64> = self.bounds.iter().map(|b| b[1] - b[0]).collect();
-        let disp = BoxRows::from_parts(&lo, &lengths, &self.periodic, &device, xs.dtype())
-            .minimum_image(xs - xr); // [e, d]
+        let disp = self.box_rows(&device, xs.dtype()).minimum_image(xs - xr); // [e, d]
         let rel = disp / self.radius; // [e, d]
         let dist = rel.clone().powi_scalar(2).sum_dim(1).sqrt(); // [e, 1]
         Tensor::cat(vec![rel, dist], 1)
@@ -294,6 +319,7 @@ mod tests {
             bounds: vec![[0.0, 1.0], [0.0, 1.0]],
             periodic: vec![periodic, true],
             radius: 0.2,
+            bodies: vec![],
             speed_reference: None,
         }
     }
@@ -576,6 +602,81 @@ mod tests {
         // particle 0 sits 0.074 from the x = 0 wall: 0.37 R; the far wall is clipped to 1
         assert!((nodes[6] - 0.37).abs() < 1e-5, "{}", nodes[6]);
         assert_eq!(nodes[7], 1.0);
+    }
+
+    fn bodies(shift: [f64; 2]) -> Vec<SolidBody> {
+        let at = |x: f64, a: usize| x + shift[a];
+        vec![
+            SolidBody::Disc {
+                centre: vec![at(0.1, 0), at(0.42, 1)],
+                radius: 0.05,
+            },
+            SolidBody::Block {
+                lo: vec![at(0.55, 0), at(0.3, 1)],
+                hi: vec![at(0.7, 0), at(0.38, 1)],
+            },
+        ]
+    }
+
+    #[test]
+    fn body_features_are_the_clipped_distance_and_normal_of_the_geometry() {
+        let mut f = features(true, 1, false);
+        f.bodies = bodies([0.0, 0.0]);
+        assert_eq!(f.node_width(), 4 + 2 * 3);
+        let bx = PeriodicBox::new(vec![0.0, 0.0], vec![1.0, 1.0], vec![true, true]).expect("box");
+        for b in &f.bodies {
+            b.validate(&bx, f.radius)
+                .expect("a body the features can see");
+        }
+        let g = graph(&frames([0.0, 0.0]), &[0, 0, 0], true);
+        let nodes = to_vec(f.nodes(&g, &norm()));
+        let x: Vec<f32> = g.current_position().into_data().try_to_vec().expect("x");
+        let w = f.node_width();
+        let mut seen = [0usize; 3]; // near outside, inside, beyond R
+        for i in 0..3 {
+            let xi = [x[i * 2] as f64, x[i * 2 + 1] as f64];
+            for (k, b) in f.bodies.iter().enumerate() {
+                let s = b.surface(&xi, &bx);
+                let near = (s.distance / f.radius).clamp(-1.0, 1.0);
+                let col = i * w + 4 + 3 * k;
+                let got = &nodes[col..col + 3];
+                let want = [
+                    near,
+                    s.normal[0] * (1.0 - near.abs()),
+                    s.normal[1] * (1.0 - near.abs()),
+                ];
+                for (g, w) in got.iter().zip(want) {
+                    assert!(
+                        (*g as f64 - w).abs() < 1e-5,
+                        "particle {i} body {k}: {got:?} vs {want:?}"
+                    );
+                }
+                if s.distance > f.radius {
+                    // beyond R: saturated distance, no direction
+                    assert_eq!(got, [1.0, 0.0, 0.0], "particle {i} body {k}");
+                    seen[2] += 1;
+                } else if s.distance < 0.0 {
+                    seen[1] += 1;
+                } else {
+                    seen[0] += 1;
+                }
+            }
+        }
+        assert!(seen.iter().all(|&c| c > 0), "cases covered: {seen:?}");
+        // the scene translated by a periodic shift, its bodies with it: the same features
+        let shift = [0.93, 0.47];
+        f.bodies = bodies(shift);
+        let moved = graph(&frames([0.93, 0.47]), &[0, 0, 0], true);
+        let again = to_vec(f.nodes(&moved, &norm()));
+        // (the real nodes: padding sits where the graph puts it)
+        for (k, (a, b)) in nodes[..3 * w].iter().zip(&again).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-3,
+                "node {} column {}: {a} vs {b}",
+                k / w,
+                k % w
+            );
+        }
     }
 
     #[test]

@@ -41,13 +41,24 @@ impl ModelSpec {
     /// The description of a run with `cfg` on the training data of `ds`.
     ///
     /// # Errors
-    /// When the training statistics cannot be computed.
+    /// When the training statistics cannot be computed, or a solid body of the dataset is
+    /// not one the featurizer can measure distances to (see
+    /// [`mrflow_graphs::SolidBody::validate`]).
     pub fn new(
         cfg: &RunConfig,
         ds: &LearnDataset,
         edges_per_node: f64,
     ) -> Result<Self, LearnError> {
         let meta = &ds.meta;
+        let bx = meta.periodic_box()?;
+        for (k, body) in meta.bodies.iter().enumerate() {
+            body.validate(&bx, meta.connectivity_radius).map_err(|e| {
+                mrflow_data::DataError::unusable(
+                    format!("the dataset's body {k} ({}: {})", e.key, e.value),
+                    format!("the featurizer cannot use it: {}", e.reason),
+                )
+            })?;
+        }
         // speed scaling reads every frame in units of its own speed: the statistics are
         // those of the scaled data
         let speed_reference = if cfg.data.scale_by_speed {
@@ -77,6 +88,7 @@ impl ModelSpec {
             bounds: meta.bounds.clone(),
             periodic: meta.periodic.clone(),
             radius: meta.connectivity_radius,
+            bodies: meta.bodies.clone(),
             speed_reference,
         };
         let normaliser = Normaliser::new(
@@ -120,6 +132,22 @@ impl ModelSpec {
             });
         }
         let f = &spec.features;
+        let bx = mrflow_graphs::PeriodicBox::new(
+            f.bounds.iter().map(|b| b[0]).collect(),
+            f.bounds.iter().map(|b| b[1]).collect(),
+            f.periodic.clone(),
+        )
+        .map_err(|e| LearnError::Format {
+            path: path.clone(),
+            reason: format!("features.bounds: {e}"),
+        })?;
+        for (k, body) in f.bodies.iter().enumerate() {
+            body.validate(&bx, f.radius)
+                .map_err(|e| LearnError::Format {
+                    path: path.clone(),
+                    reason: format!("features.bodies[{k}].{} = {}: {}", e.key, e.value, e.reason),
+                })?;
+        }
         if f.n_accelerations >= f.n_velocities.max(1) {
             return Err(LearnError::Format {
                 path,

@@ -88,6 +88,7 @@ pub fn rpf_benchmark_state(radius: f64) -> (DatasetMeta, Vec<f32>, Vec<i32>) {
         dx,
         connectivity_radius: radius,
         external_force: Some(BodyForce::ReversePoiseuille { magnitude: 1.0 }),
+        bodies: vec![],
         stats: None,
     };
     (meta, frames, vec![0; nx * ny])
@@ -119,6 +120,7 @@ pub fn benchmark_spec(
         bounds: meta.bounds.clone(),
         periodic: meta.periodic.clone(),
         radius: meta.connectivity_radius,
+        bodies: vec![],
         speed_reference: None,
     };
     let (vel_std, acc_std) = ([0.03, 0.001], [6e-4, 3e-4]);
