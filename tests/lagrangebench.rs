@@ -441,22 +441,15 @@ fn training_reads_the_lagrangebench_rpf_dataset() {
     )));
 }
 
-/// A walled scene's dataset carries its wall particles after the fluid's, typed as
-/// LagrangeBench types them (1 at rest, 2 the lid), fixed in place; reading it for
-/// learning keeps the types, the statistics are the fluid's, and the LagrangeBench layout
-/// reads back identically. A model trains on it and its rollouts keep the walls where
-/// they are.
-#[test]
-fn a_walled_dataset_types_its_wall_particles_as_lagrangebench() {
-    use mrflow_data::trajectory::{FLUID, MOVING_WALL, SOLID_WALL};
-    let src = temp_dir("walled-src");
+/// Runs `configs/scenes/{scene}` with `overrides` into a fresh directory named `name`.
+fn simulate(name: &str, scene: &str, overrides: &[&str]) -> (mrflow_sph::Scene, PathBuf) {
+    let src = temp_dir(name);
+    let overrides: Vec<String> = overrides.iter().map(|o| o.to_string()).collect();
     let scene = mrflow_sph::Scene::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenes/ldc2d.yaml"),
-        &[
-            "dx=0.1".into(),
-            "t_end=0.8".into(),
-            "output.every=100".into(),
-        ],
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs/scenes")
+            .join(scene),
+        &overrides,
     )
     .unwrap();
     let device = burn::tensor::Device::flex();
@@ -465,6 +458,23 @@ fn a_walled_dataset_types_its_wall_particles_as_lagrangebench() {
         &mrflow_app::simulate::RunOptions::new(&src, &device),
     )
     .unwrap();
+    (scene, src)
+}
+
+/// A walled scene's dataset carries its wall particles after the fluid's, typed as
+/// LagrangeBench types them (1 at rest, 2 the lid), fixed in place; reading it for
+/// learning keeps the types, the statistics are the fluid's, and the LagrangeBench layout
+/// reads back identically. A model trains on it and its rollouts keep the walls where
+/// they are.
+#[test]
+fn a_walled_dataset_types_its_wall_particles_as_lagrangebench() {
+    use mrflow_data::trajectory::{FLUID, MOVING_WALL, SOLID_WALL};
+    let (scene, src) = simulate(
+        "walled-src",
+        "ldc2d.yaml",
+        &["dx=0.1", "t_end=0.8", "output.every=100"],
+    );
+    let device = burn::tensor::Device::flex();
     let meta = mrflow_data::trajectory::Metadata::read(&src).unwrap();
     let walls = mrflow_sph::walls::WallParticles::of(&scene);
     // 10 x 10 fluid, 3 layers of wall particles around, the corners included
@@ -584,22 +594,12 @@ fn a_walled_dataset_types_its_wall_particles_as_lagrangebench() {
 fn a_body_in_the_scene_is_in_the_dataset_and_the_features() {
     use mrflow_data::trajectory::FLUID;
     use mrflow_graphs::SolidBody;
-    let src = temp_dir("body-src");
-    let scene = mrflow_sph::Scene::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenes/cylinder2d.yaml"),
-        &[
-            "dx=0.05".into(),
-            "t_end=0.05".into(),
-            "output.every=10".into(),
-        ],
-    )
-    .unwrap();
+    let (scene, src) = simulate(
+        "body-src",
+        "cylinder2d.yaml",
+        &["dx=0.05", "t_end=0.05", "output.every=10"],
+    );
     let device = burn::tensor::Device::flex();
-    mrflow_app::simulate::run_scene(
-        &scene,
-        &mrflow_app::simulate::RunOptions::new(&src, &device),
-    )
-    .unwrap();
     let disc = SolidBody::Disc {
         centre: vec![0.6, 0.4],
         radius: 0.1,
