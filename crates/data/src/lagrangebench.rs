@@ -27,7 +27,7 @@
 //!   `mrflow_external_force` (written by [`write`] for forces LagrangeBench has no `case`
 //!   for) takes precedence;
 //! - `bodies` are `mrflow_bodies` (written by [`write`] for scenes with solid bodies inside
-//!   the fluid, [`SolidBody`]s; LagrangeBench's own files describe walls by their particles
+//!   the fluid, [`SolidBody`](mrflow_graphs::SolidBody)s; LagrangeBench's own files describe walls by their particles
 //!   only), none when absent;
 //! - `stats` come from `vel_mean`/`vel_std`/`acc_mean`/`acc_std` when all four are present.
 //!

@@ -9,7 +9,7 @@
 //! the external force when the scene has one; `ln s`, the graph's speed scale, when the
 //! inputs are read in units of the graph's speed; the clipped distances to the box's faces
 //! along open (non-periodic) axes only, i.e. only when the scene has walls; and for each
-//! solid body inside the fluid (a disc, sphere or block wall: [`SolidBody`], the geometry the
+//! solid body inside the fluid (a disc, sphere or block wall: [`SolidBody`](mrflow_graphs::SolidBody), the geometry the
 //! solver's walls are made of) the signed distance `d` to its surface (nearest periodic
 //! image, negative inside) as `clip(d / R, -1, 1)` and the surface's outward normal at its
 //! nearest point weighted by `1 - |clip(d / R, -1, 1)|`: one at the surface, zero from `R`
