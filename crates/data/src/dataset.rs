@@ -62,9 +62,7 @@ impl DatasetMeta {
     /// # Errors
     /// When the bounds and periodic flags do not make a valid box.
     pub fn periodic_box(&self) -> Result<PeriodicBox, DataError> {
-        let lo = self.bounds.iter().map(|b| b[0]).collect();
-        let hi = self.bounds.iter().map(|b| b[1]).collect();
-        Ok(PeriodicBox::new(lo, hi, self.periodic.clone())?)
+        Ok(PeriodicBox::from_bounds(&self.bounds, &self.periodic)?)
     }
 
     /// The first of the keys that make the scene of a dataset (`dim`, `dt_frame`, `dx`,

@@ -56,7 +56,7 @@ use std::path::{Path, PathBuf};
 
 use hdf5_metno as hdf5;
 use hdf5_metno::types::TypeDescriptor;
-use mrflow_graphs::{BodyForce, PeriodicBox, SolidBody};
+use mrflow_graphs::{BodyForce, PeriodicBox, SolidBody, validate_bodies};
 use mrflow_io::{Format, Invalid, Validate};
 use ndarray::{ArrayView1, ArrayView3};
 use serde::{Deserialize, Deserializer};
@@ -262,10 +262,9 @@ impl LagrangeBenchMeta {
             return Ok(());
         }
         let dim = self.dim;
-        let bx = PeriodicBox::new(
-            self.bounds[..dim].iter().map(|b| b[0]).collect(),
-            self.bounds[..dim].iter().map(|b| b[1]).collect(),
-            self.periodic_boundary_conditions[..dim].to_vec(),
+        let bx = PeriodicBox::from_bounds(
+            &self.bounds[..dim],
+            &self.periodic_boundary_conditions[..dim],
         )
         .map_err(|e| {
             Invalid::new(
@@ -274,11 +273,8 @@ impl LagrangeBenchMeta {
                 format!("bodies need a 2D or 3D box: {e}"),
             )
         })?;
-        for (k, b) in self.mrflow_bodies.iter().enumerate() {
-            b.validate(&bx, self.default_connectivity_radius)
-                .map_err(|e| e.within(&format!("{MRFLOW_BODIES_KEY}[{k}]")))?;
-        }
-        Ok(())
+        validate_bodies(&self.mrflow_bodies, &bx, self.default_connectivity_radius)
+            .map_err(|e| e.within(MRFLOW_BODIES_KEY))
     }
 
     /// The four statistics: all or none, `dim` finite entries each.

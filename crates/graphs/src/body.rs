@@ -229,6 +229,19 @@ impl SolidBody {
     }
 }
 
+/// Checks each of `bodies` in `bx` for distances up to `reach` ([`SolidBody::validate`]);
+/// keys are relative to the list (`[k].radius`).
+///
+/// # Errors
+/// The first body's error that [`SolidBody::validate`] finds.
+pub fn validate_bodies(bodies: &[SolidBody], bx: &PeriodicBox, reach: f64) -> Result<(), Invalid> {
+    for (k, body) in bodies.iter().enumerate() {
+        body.validate(bx, reach)
+            .map_err(|e| e.within(&format!("[{k}]")))?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -66,6 +66,19 @@ impl PeriodicBox {
         Ok(b)
     }
 
+    /// [`PeriodicBox::new`] from `[lo, hi]` per axis, as datasets and model descriptions
+    /// store the box.
+    ///
+    /// # Errors
+    /// As [`PeriodicBox::new`].
+    pub fn from_bounds(bounds: &[[f64; 2]], periodic: &[bool]) -> Result<Self, GraphsError> {
+        Self::new(
+            bounds.iter().map(|b| b[0]).collect(),
+            bounds.iter().map(|b| b[1]).collect(),
+            periodic.to_vec(),
+        )
+    }
+
     /// Spatial dimension (2 or 3).
     pub fn dim(&self) -> usize {
         self.dim

@@ -44,7 +44,7 @@ pub mod tensor;
 /// The padded `GraphsTuple` of the learned simulator, built on the host, used on a device.
 pub mod tuple;
 
-pub use body::{SolidBody, Surface};
+pub use body::{SolidBody, Surface, validate_bodies};
 pub use error::{GraphsError, Slots};
 pub use force::BodyForce;
 pub use geometry::{PeriodicBox, min_image, min_image_within};

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use mrflow_data::window::{mean_frame_speed, statistics, statistics_in_speed_units};
 use mrflow_data::{DatasetMeta, LearnDataset, Normalisation};
+use mrflow_graphs::{PeriodicBox, validate_bodies};
 use mrflow_layers::featurize::{Features, Normaliser};
 use serde::{Deserialize, Serialize};
 
@@ -50,15 +51,17 @@ impl ModelSpec {
         edges_per_node: f64,
     ) -> Result<Self, LearnError> {
         let meta = &ds.meta;
-        let bx = meta.periodic_box()?;
-        for (k, body) in meta.bodies.iter().enumerate() {
-            body.validate(&bx, meta.connectivity_radius).map_err(|e| {
-                mrflow_data::DataError::unusable(
-                    format!("the dataset's body {k} ({}: {})", e.key, e.value),
-                    format!("the featurizer cannot use it: {}", e.reason),
-                )
-            })?;
-        }
+        validate_bodies(
+            &meta.bodies,
+            &meta.periodic_box()?,
+            meta.connectivity_radius,
+        )
+        .map_err(|e| {
+            mrflow_data::DataError::unusable(
+                format!("the dataset's bodies{} = {}", e.key, e.value),
+                format!("the featurizer cannot use it: {}", e.reason),
+            )
+        })?;
         // speed scaling reads every frame in units of its own speed: the statistics are
         // those of the scaled data
         let speed_reference = if cfg.data.scale_by_speed {
@@ -132,22 +135,18 @@ impl ModelSpec {
             });
         }
         let f = &spec.features;
-        let bx = mrflow_graphs::PeriodicBox::new(
-            f.bounds.iter().map(|b| b[0]).collect(),
-            f.bounds.iter().map(|b| b[1]).collect(),
-            f.periodic.clone(),
-        )
-        .map_err(|e| LearnError::Format {
-            path: path.clone(),
-            reason: format!("features.bounds: {e}"),
+        let bx =
+            PeriodicBox::from_bounds(&f.bounds, &f.periodic).map_err(|e| LearnError::Format {
+                path: path.clone(),
+                reason: format!("features.bounds: {e}"),
+            })?;
+        validate_bodies(&f.bodies, &bx, f.radius).map_err(|e| {
+            let e = e.within("features.bodies");
+            LearnError::Format {
+                path: path.clone(),
+                reason: format!("{} = {}: {}", e.key, e.value, e.reason),
+            }
         })?;
-        for (k, body) in f.bodies.iter().enumerate() {
-            body.validate(&bx, f.radius)
-                .map_err(|e| LearnError::Format {
-                    path: path.clone(),
-                    reason: format!("features.bodies[{k}].{} = {}: {}", e.key, e.value, e.reason),
-                })?;
-        }
         if f.n_accelerations >= f.n_velocities.max(1) {
             return Err(LearnError::Format {
                 path,
