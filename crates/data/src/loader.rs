@@ -30,6 +30,8 @@ use crate::window::{
 const SHUFFLE_STREAM: u64 = 1 << 62;
 /// Stream offset of the pushforward draws.
 const PUSHFORWARD_STREAM: u64 = 1 << 61;
+/// Stream offset of the noise level draws ([`BatchSource::with_noise_levels`]).
+const NOISE_LEVEL_STREAM: u64 = 1 << 60;
 
 /// The body force `force` at each position, `[n, dim]`, or `None` without one
 /// ([`mrflow_graphs::BodyForce::at`], the solver's definition).
@@ -182,6 +184,9 @@ pub struct BatchSource {
     /// displacement from the one before) over the mean of all frames: the random walk's
     /// scale per window when the noise follows the speed.
     speed_scale: Option<Arc<Vec<Vec<f64>>>>,
+    /// The range of the factor drawn per window on the random walk's standard deviation
+    /// ([`BatchSource::with_noise_levels`]).
+    noise_levels: Option<(f64, f64)>,
     /// The power of the loss weights ([`BatchSource::with_loss_speed_power`]).
     loss_speed_power: Option<f64>,
     /// Per training sequence and frame, the loss weight of a window whose model input ends
@@ -314,6 +319,7 @@ impl BatchSource {
             position_correction: 0.0,
             position_jitter: 0.0,
             speed_scale: None,
+            noise_levels: None,
             loss_speed_power: None,
             loss_weight: None,
             seed,
@@ -354,6 +360,36 @@ impl BatchSource {
     pub fn with_noise_following_speed(mut self, on: bool) -> Self {
         self.speed_scale = on.then(|| Arc::new(frame_speed_scale(&self.dataset, &self.bx)));
         self
+    }
+
+    /// The same source with a noise level drawn per window: the random walk's standard
+    /// deviation of each window (after the speed's scale, when the noise follows the
+    /// speed) is multiplied by a factor drawn uniformly from `[lo, hi]`, from a stream of
+    /// its own (so the windows, the walk's draws and the pushforward draws are those of the
+    /// source without levels, only scaled). With `lo = 0` the network also sees inputs as
+    /// clean as a good rollout's, and learns how much noise to take out of an input from the
+    /// input itself, as a blind denoiser does, instead of taking out the training noise
+    /// from every input. `[0, sqrt(3)]` keeps the mean noise variance of `noise_std`.
+    /// `None`, or `lo = hi = 1`: one level. The range is clamped to `0 <= lo <= hi` (the
+    /// config checks it).
+    pub fn with_noise_levels(mut self, range: Option<[f64; 2]>) -> Self {
+        self.noise_levels = range
+            .map(|[lo, hi]| (lo.max(0.0), hi.max(lo.max(0.0))))
+            .filter(|&(lo, hi)| !(lo == 1.0 && hi == 1.0));
+        self
+    }
+
+    /// The noise level factors of the `batch_size` windows of step `step`, in batch order
+    /// (all 1 without levels).
+    fn levels(&self, step: u64) -> Vec<f64> {
+        let Some((lo, hi)) = self.noise_levels else {
+            return vec![1.0; self.batch_size];
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(NOISE_LEVEL_STREAM + step);
+        (0..self.batch_size)
+            .map(|_| lo + (hi - lo) * rand::Rng::random::<f64>(&mut rng))
+            .collect()
     }
 
     /// The same source with each window's loss weighted by the speed of its model input's
@@ -496,15 +532,17 @@ impl BatchSource {
         rng.set_stream(step);
         let (meta, t) = (&self.dataset.meta, self.input_frames);
         let dim = meta.dim;
+        let levels = self.levels(step);
         Ok(TrainBatch::Unroll(
             order[first..first + self.batch_size]
                 .iter()
-                .map(|&w| {
+                .zip(&levels)
+                .map(|(&w, &level)| {
                     let Window { sequence, start } = self.windows[w];
                     let seq = &self.dataset.train.sequences[sequence];
                     let len = seq.n_particles * dim;
                     let mut history = seq.positions[start * len..(start + t) * len].to_vec();
-                    let scale = self.noise_scale(sequence, start + t - 1);
+                    let scale = level * self.noise_scale(sequence, start + t - 1);
                     let shape = (t, seq.n_particles, dim);
                     let noise = self.input_noise(&mut rng, shape, scale, &seq.particle_type);
                     for (p, z) in history.iter_mut().zip(&noise) {
@@ -581,14 +619,15 @@ impl BatchSource {
         let t = self.input_frames;
         let mut inputs = Vec::with_capacity(self.batch_size);
         let mut weights = Vec::with_capacity(self.batch_size);
-        for &w in &order[first..first + self.batch_size] {
+        let levels = self.levels(step);
+        for (&w, &level) in order[first..first + self.batch_size].iter().zip(&levels) {
             let Window { sequence, start } = self.windows[w];
             weights.extend(self.loss_weight(sequence, start + t - 1));
             let seq = &self.dataset.train.sequences[sequence];
             let len = seq.n_particles * dim;
             let mut positions = seq.positions[start * len..(start + t) * len].to_vec();
             let mut target = seq.frame(start + t, dim).to_vec();
-            let scale = self.noise_scale(sequence, start + t - 1);
+            let scale = level * self.noise_scale(sequence, start + t - 1);
             let shape = (t, seq.n_particles, dim);
             let noise = self.input_noise(&mut rng, shape, scale, &seq.particle_type);
             for (p, z) in positions.iter_mut().zip(&noise) {
@@ -1103,6 +1142,88 @@ mod tests {
         let steady = drifting(false);
         for (a, b) in noise(&steady, true).iter().zip(&noise(&steady, false)) {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn noise_levels_scale_each_window_by_its_own_draw_from_the_range() {
+        let ds = Arc::new(lattice_dataset(20));
+        let cap = estimate_capacity(&ds.meta, &ds.train, 2, 1.5, 100).expect("capacity");
+        let n = 64;
+        // the input noise of each of the two windows of `step`: noisy minus clean history
+        let noise = |levels: Option<[f64; 2]>, step: u64| {
+            let batch = |std: f64| {
+                BatchSource::new(ds.clone(), 6, 2, std, 3, cap)
+                    .expect("source")
+                    .with_noise_levels(levels)
+                    .batch(step, &mut None)
+                    .expect("batch")
+                    .position_history
+            };
+            let (noisy, clean) = (batch(1e-3), batch(0.0));
+            let cap_n = noisy.len() / (6 * 2);
+            (0..2)
+                .map(|g| {
+                    (0..6)
+                        .flat_map(|f| {
+                            let at = f * cap_n * 2 + g * n * 2;
+                            (at..at + n * 2).map(|k| f64::from(noisy[k] - clean[k]))
+                        })
+                        .collect::<Vec<_>>()
+                })
+                .collect::<Vec<_>>()
+        };
+        let mut factors = Vec::new();
+        for step in 0..6 {
+            let (plain, scaled) = (noise(None, step), noise(Some([0.0, 2.0]), step));
+            for (p, s) in plain.iter().zip(&scaled) {
+                // one factor per window: the least-squares ratio, and every entry on it
+                let factor = s.iter().zip(p).map(|(a, b)| a * b).sum::<f64>()
+                    / p.iter().map(|b| b * b).sum::<f64>();
+                assert!((0.0..=2.0).contains(&factor), "{factor}");
+                for (a, b) in s.iter().zip(p) {
+                    assert!((a - factor * b).abs() < 1e-6, "{a} vs {factor} x {b}");
+                }
+                factors.push(factor);
+            }
+            // the same draws again, and one level is no level
+            assert_eq!(scaled, noise(Some([0.0, 2.0]), step), "step {step}");
+            assert_eq!(plain, noise(Some([1.0, 1.0]), step), "step {step}");
+        }
+        // the two windows of a step and the steps draw their own levels, across the range
+        factors.sort_by(f64::total_cmp);
+        assert!(factors.windows(2).all(|w| w[1] - w[0] > 1e-6), "{factors:?}");
+        assert!(factors[0] < 0.7 && factors[11] > 1.3, "{factors:?}");
+        // a fixed level [a, a] is that factor exactly
+        for (p, s) in noise(None, 2).iter().zip(&noise(Some([0.5, 0.5]), 2)) {
+            for (a, b) in s.iter().zip(p) {
+                assert!((a - 0.5 * b).abs() < 1e-6, "{a} vs 0.5 x {b}");
+            }
+        }
+        // a pushforward window carries its batch's level
+        let always = Pushforward {
+            steps: vec![0],
+            unrolls: vec![1],
+            probs: vec![1.0],
+        };
+        let src = BatchSource::new(ds.clone(), 6, 2, 1e-3, 3, cap)
+            .and_then(|s| s.with_pushforward(Some(always)))
+            .expect("source")
+            .with_noise_levels(Some([0.0, 2.0]));
+        let plain = src.batch(4, &mut None).expect("batch");
+        let TrainBatch::Unroll(w) = src.sample(4, &mut None).expect("sample") else {
+            panic!("every step unrolls");
+        };
+        let cap_n = plain.capacity.nodes;
+        for (g, window) in w.iter().enumerate() {
+            for f in 0..6 {
+                let at = f * cap_n * 2 + g * n * 2;
+                assert_eq!(
+                    &window.history[f * n * 2..(f + 1) * n * 2],
+                    &plain.position_history[at..at + n * 2],
+                    "window {g}, frame {f}"
+                );
+            }
         }
     }
 

@@ -82,6 +82,13 @@ pub struct DataConfig {
     /// [`mrflow_data::loader::BatchSource::with_noise_following_speed`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub noise_follows_speed: bool,
+    /// A noise level drawn per window (default: none, one level): each window's random
+    /// walk is multiplied by a factor drawn uniformly from `[lo, hi]`, with `0 <= lo <= hi
+    /// <= 10`; `[0, 1.732]` keeps the mean noise variance. From `lo = 0` the network also
+    /// sees clean inputs and learns to take out of an input the noise the input has, not
+    /// the training noise (see [`mrflow_data::loader::BatchSource::with_noise_levels`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_levels: Option<[f64; 2]>,
     /// Read each graph's inputs and predict its acceleration in units of the graph's own
     /// speed (default: `false`): the velocity history is divided by `s`, the RMS speed of
     /// the last input frame over the training data's mean, `ln s` is one more node
@@ -324,6 +331,14 @@ impl Validate for RunConfig {
         if let Some(j) = d.noise_position_jitter {
             Invalid::non_negative("data.noise_position_jitter", j)?;
         }
+        if let Some([lo, hi]) = d.noise_levels {
+            Invalid::check(
+                lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 10.0,
+                "data.noise_levels",
+                format!("[{lo}, {hi}]"),
+                "must be [lo, hi] with 0 <= lo <= hi <= 10",
+            )?;
+        }
         if let Some(b) = d.noise_position_correction {
             Invalid::check(
                 (0.0..=1.0).contains(&b),
@@ -525,6 +540,26 @@ mod tests {
                 "{bad}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn noise_levels_are_an_ordered_pair_of_factors() {
+        assert_eq!(config("").unwrap().data.noise_levels, None);
+        let c = config("  noise_levels: [0, 1.732]").unwrap();
+        assert_eq!(c.data.noise_levels, Some([0.0, 1.732]));
+        for bad in ["[1, 0.5]", "[-0.1, 1]", "[0, 11]", "[0, .nan]"] {
+            let e = config(&format!("  noise_levels: {bad}"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("data.noise_levels") && e.contains("0 <= lo <= hi <= 10"),
+                "{bad}: {e}"
+            );
+        }
+        let e = config("  noise_levels: [0.5]").unwrap_err().to_string();
+        assert!(e.contains("noise_levels"), "{e}");
+        let written = serde_yaml_ng::to_string(&config("").unwrap().data).expect("yaml");
+        assert!(!written.contains("noise_levels"), "{written}");
     }
 
     #[test]

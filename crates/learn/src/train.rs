@@ -140,6 +140,7 @@ pub fn train_gns(
     .with_position_correction(d.noise_position_correction.unwrap_or(0.0))
     .with_position_jitter(d.noise_position_jitter.unwrap_or(0.0))
     .with_noise_following_speed(d.noise_follows_speed)
+    .with_noise_levels(d.noise_levels)
     .with_loss_speed_power(d.loss_speed_power);
     if let Some((lo, hi)) = source.loss_weight_range() {
         tracing::info!(
