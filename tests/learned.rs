@@ -551,6 +551,70 @@ fn the_best_validation_weights_are_kept_with_their_step() {
 }
 
 #[test]
+fn full_length_validation_is_what_a_full_length_rollout_of_the_valid_split_measures() {
+    // a validation at step 20 with every valid trajectory rolled out to its end: its
+    // kinetic-energy end error and MSE over all steps are the means of `rollout`'s own at
+    // full length on the same weights (the checkpoint of step 20), to 1e-4 relative
+    let _serial = training_lock();
+    let mut cfg = config(20, "");
+    cfg.schedule.validate_every = 20;
+    cfg.schedule.validation_steps = 4;
+    cfg.schedule.validation_windows = 1;
+    cfg.schedule.validation_full_length = true;
+    let dir = common::temp_dir("learned-full-length");
+    run(&cfg, &dir, false, None);
+    let lines = read_metrics(&dir).expect("metrics");
+    let full = lines
+        .iter()
+        .find_map(|l| match l {
+            MetricLine::Valid { full_length, .. } => *full_length,
+            MetricLine::Train { .. } => None,
+        })
+        .expect("a full-length validation");
+    let out = common::temp_dir("learned-full-length-rollout");
+    let device = common::cpu();
+    let rolled = mrflow_learn::rollout_run(
+        &mrflow_learn::RolloutOptions {
+            run: &dir,
+            split: mrflow_data::SplitName::Valid,
+            steps: None,
+            trajectories: None,
+            windows: Some(1),
+            out: &out,
+            device: &device,
+            weights: Some(weights_path(&dir, 20)),
+            engine: mrflow_learn::Engine::Burn,
+            metrics_stride: 1000,
+            shifting: None,
+            filter: None,
+            data: None,
+        },
+        &mut |_, _, _, _| (),
+    )
+    .unwrap_or_else(|e| panic!("{e:#}"));
+    let windows = &rolled.report.windows;
+    println!("validation {full:?}; rollout {} windows", windows.len());
+    assert_eq!(full.trajectories, windows.len());
+    assert!(windows.iter().all(|w| w.start == 0));
+    assert_eq!(full.steps, windows.iter().map(|w| w.steps).max().unwrap());
+    let mean = |f: &dyn Fn(&mrflow_learn::WindowReport) -> f64| {
+        windows.iter().map(f).sum::<f64>() / windows.len() as f64
+    };
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-4 * b.abs().max(1e-12);
+    let (end, abs, mse) = (
+        mean(&|w| w.ekin_end_error),
+        mean(&|w| w.ekin_end_error.abs()),
+        mean(&|w| w.mse_all),
+    );
+    assert!(close(full.ekin_end_error, end), "{full:?} vs {end}");
+    assert!(close(full.ekin_end_abs_error, abs), "{full:?} vs {abs}");
+    assert!(close(full.mse_all, mse), "{full:?} vs {mse}");
+    assert!(full.ekin_end_error.is_finite() && full.mse_all > 0.0, "{full:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
 fn a_rollout_on_another_dataset_of_the_scene_runs_and_of_another_scene_is_an_error() {
     // (and the velocity filter: recorded in the report, refused out of range)
     let _serial = training_lock();

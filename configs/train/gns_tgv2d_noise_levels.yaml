@@ -34,4 +34,5 @@ schedule:
   validate_every: 1000
   validation_steps: 20
   validation_windows: 8
+  validation_full_length: true
 seed: 0

@@ -243,6 +243,12 @@ pub struct ScheduleConfig {
     /// spaced over all windows of the validation split (LagrangeBench's protocol, thinned
     /// to the budget; default: `4`).
     pub validation_windows: usize,
+    /// Each validation also rolls every validation trajectory out at full length, from its
+    /// first frames to its end, and logs the kinetic energy's error at the end and the
+    /// position MSE over the whole rollout (default: `false`): what a full-length rollout
+    /// does, read while training, on the validation split.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub validation_full_length: bool,
 }
 
 impl Default for ScheduleConfig {
@@ -254,6 +260,7 @@ impl Default for ScheduleConfig {
             validate_every: 500,
             validation_steps: 20,
             validation_windows: 4,
+            validation_full_length: false,
         }
     }
 }

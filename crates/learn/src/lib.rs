@@ -44,7 +44,7 @@ pub use evaluate::{
     evenly_spaced, rollout_run, window_starts,
 };
 pub use objective::{NextAcceleration, Objective};
-pub use run::{Best, MetricLine, RunDir};
+pub use run::{Best, FullLength, MetricLine, RunDir};
 pub use shifting::{ParticleShifting, ShiftVelocity, VelocityFilter};
 pub use simulator::{Engine, LearnedSimulator, parameter_values};
 pub use spec::ModelSpec;

@@ -19,8 +19,8 @@ use mrflow_layers::{
 use mrflow_metrics::horizon;
 
 use crate::error::LearnError;
-use crate::evaluate::{Window, measure};
-use crate::run::MetricLine;
+use crate::evaluate::{Window, kinetic_energy_end_error, measure};
+use crate::run::{FullLength, MetricLine};
 use crate::simulator::{LearnedSimulator, forward};
 use crate::spec::ModelSpec;
 
@@ -114,6 +114,7 @@ struct Validation {
     dataset: Arc<LearnDataset>,
     steps: usize,
     windows: usize,
+    full_length: bool,
 }
 
 impl NextAcceleration {
@@ -168,7 +169,17 @@ impl NextAcceleration {
             dataset,
             steps,
             windows,
+            full_length: false,
         });
+        self
+    }
+
+    /// Each validation also rolls every validation trajectory out at full length
+    /// ([`crate::run::FullLength`]); needs [`NextAcceleration::with_validation`] first.
+    pub fn with_full_length_validation(mut self, on: bool) -> Self {
+        if let Some(v) = &mut self.validation {
+            v.full_length = on;
+        }
         self
     }
 }
@@ -329,12 +340,59 @@ impl Objective for NextAcceleration {
             mse5 += horizon(&mse, 5) / chosen.len() as f64;
             mse20 += horizon(&mse, 20) / chosen.len() as f64;
         }
+        let full_length = if v.full_length {
+            full_length_validation(&sim, ds, t, device)?
+        } else {
+            None
+        };
         Ok(Some(MetricLine::Valid {
             step,
             mse5,
             mse20,
             steps: v.steps,
             windows: chosen.len(),
+            full_length,
         }))
     }
+}
+
+/// Every validation trajectory of `ds` with more than `t` frames rolled out by `sim` from
+/// its first `t` frames to its end: the kinetic energy's error at the end and the MSE over
+/// all steps, means over the trajectories (`None` when no trajectory is long enough).
+fn full_length_validation(
+    sim: &LearnedSimulator,
+    ds: &LearnDataset,
+    t: usize,
+    device: &Device,
+) -> Result<Option<FullLength>, LearnError> {
+    let meta = &ds.meta;
+    let (bx, dim) = (meta.periodic_box()?, meta.dim);
+    let mass = mrflow_metrics::lagrangebench_ekin_mass(meta.dx, dim);
+    let (mut signed, mut abs, mut mse_all, mut count, mut longest) = (0.0, 0.0, 0.0, 0, 0);
+    for seq in &ds.split(SplitName::Valid).sequences {
+        let Some(steps) = seq.n_frames.checked_sub(t).filter(|&s| s > 0) else {
+            continue;
+        };
+        let len = seq.n_particles * dim;
+        let history = &seq.positions[..t * len];
+        let truth = &seq.positions[t * len..];
+        let force = seq.force(meta);
+        let pred = sim.rollout_forced(history, &seq.particle_type, force, steps, device, |_| ())?;
+        let end = kinetic_energy_end_error(&pred, truth, seq.n_particles, &bx, mass, meta.dt)?;
+        signed += end;
+        abs += end.abs();
+        mse_all += measure(ds, &pred, truth, seq.n_particles, None)?.mse_all;
+        count += 1;
+        longest = longest.max(steps);
+    }
+    Ok((count > 0).then(|| {
+        let c = count as f64;
+        FullLength {
+            trajectories: count,
+            steps: longest,
+            ekin_end_error: signed / c,
+            ekin_end_abs_error: abs / c,
+            mse_all: mse_all / c,
+        }
+    }))
 }

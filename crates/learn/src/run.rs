@@ -78,7 +78,28 @@ pub enum MetricLine {
         /// Windows the MSEs are the mean over (1 in runs written before windows).
         #[serde(default = "one")]
         windows: usize,
+        /// Full-length rollouts of the validation trajectories
+        /// (`schedule.validation_full_length`), if any.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        full_length: Option<FullLength>,
     },
+}
+
+/// What the full-length rollouts of a validation measured: means over the validation
+/// trajectories, each rolled out from its first frames to its end.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FullLength {
+    /// Trajectories rolled out.
+    pub trajectories: usize,
+    /// Rollout steps of the longest.
+    pub steps: usize,
+    /// Predicted over true kinetic energy at the last step, minus one, mean over the
+    /// trajectories (signed: below 0, the rollout lost energy).
+    pub ekin_end_error: f64,
+    /// The mean of `|ekin_end_error|` over the trajectories.
+    pub ekin_end_abs_error: f64,
+    /// Position MSE over all steps, mean over the trajectories.
+    pub mse_all: f64,
 }
 
 fn one() -> usize {

@@ -164,6 +164,7 @@ pub fn train_gns(
             cfg.schedule.validation_steps,
             cfg.schedule.validation_windows,
         )
+        .with_full_length_validation(cfg.schedule.validation_full_length)
         .with_host_backward(opts.engine.fused_on(opts.device)?);
     fit(&objective, cfg, Arc::new(source), opts, monitor)
 }
