@@ -111,7 +111,18 @@ pub fn plot_loss(run: &RunDir) -> Result<()> {
             _ => None,
         })
         .collect();
-    let series = [
+    let full: Vec<(f64, f64)> = lines
+        .iter()
+        .filter_map(|l| match l {
+            MetricLine::Valid {
+                step,
+                full_length: Some(f),
+                ..
+            } => Some((*step as f64, f.ekin_end_abs_error)),
+            _ => None,
+        })
+        .collect();
+    let mut series = vec![
         Series {
             label: "training loss (normalised acceleration MSE)".into(),
             points: train,
@@ -125,6 +136,14 @@ pub fn plot_loss(run: &RunDir) -> Result<()> {
             colour: Some(3),
         },
     ];
+    if !full.is_empty() {
+        series.push(Series {
+            label: "validation, full length: |E_end / E_true,end - 1|".into(),
+            points: full,
+            mark: Mark::LineDots,
+            colour: Some(2),
+        });
+    }
     line_plot(
         &run.path().join("loss.png"),
         &LinePlot {
