@@ -609,7 +609,10 @@ fn full_length_validation_is_what_a_full_length_rollout_of_the_valid_split_measu
     assert!(close(full.ekin_end_error, end), "{full:?} vs {end}");
     assert!(close(full.ekin_end_abs_error, abs), "{full:?} vs {abs}");
     assert!(close(full.mse_all, mse), "{full:?} vs {mse}");
-    assert!(full.ekin_end_error.is_finite() && full.mse_all > 0.0, "{full:?}");
+    assert!(
+        full.ekin_end_error.is_finite() && full.mse_all > 0.0,
+        "{full:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -1192,7 +1192,10 @@ mod tests {
         }
         // the two windows of a step and the steps draw their own levels, across the range
         factors.sort_by(f64::total_cmp);
-        assert!(factors.windows(2).all(|w| w[1] - w[0] > 1e-6), "{factors:?}");
+        assert!(
+            factors.windows(2).all(|w| w[1] - w[0] > 1e-6),
+            "{factors:?}"
+        );
         assert!(factors[0] < 0.7 && factors[11] > 1.3, "{factors:?}");
         // a fixed level [a, a] is that factor exactly
         for (p, s) in noise(None, 2).iter().zip(&noise(Some([0.5, 0.5]), 2)) {
