@@ -618,6 +618,63 @@ fn full_length_validation_is_what_a_full_length_rollout_of_the_valid_split_measu
 }
 
 #[test]
+fn keeping_the_best_full_length_validation_keeps_the_lowest_end_energy_error() {
+    // validations every 10 of 40 steps with full-length rollouts: best.json names the
+    // validation with the lowest |end energy error| of metrics.jsonl, and its weights are
+    // those a run stopped at that step checkpoints (training is deterministic). Measured:
+    // the lowest end error at step 20, where the lowest MSE20 is at step 30
+    let _serial = training_lock();
+    let mut cfg = config(40, "");
+    cfg.schedule.validate_every = 10;
+    cfg.schedule.validation_steps = 4;
+    cfg.schedule.validation_windows = 1;
+    cfg.schedule.validation_full_length = true;
+    cfg.schedule.keep_best = mrflow_learn::KeepBest::FullLength;
+    let dir = common::temp_dir("learned-keep-full-length");
+    run(&cfg, &dir, false, None);
+    let valid: Vec<(u64, f64, f64)> = read_metrics(&dir)
+        .expect("metrics")
+        .into_iter()
+        .filter_map(|l| match l {
+            MetricLine::Valid {
+                step,
+                mse20,
+                full_length: Some(f),
+                ..
+            } => Some((step, mse20, f.ekin_end_abs_error)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(valid.len(), 4, "{valid:?}");
+    let lowest = valid
+        .iter()
+        .copied()
+        .min_by(|a, b| a.2.total_cmp(&b.2))
+        .expect("validations");
+    let best = RunDir::new(&dir)
+        .best()
+        .expect("best.json")
+        .expect("a best");
+    println!("validations (step, MSE20, |end error|) {valid:?}, best {best:?}");
+    assert_eq!(
+        (best.step, best.mse20, best.ekin_end_abs_error),
+        (lowest.0, lowest.1, Some(lowest.2)),
+        "{valid:?}"
+    );
+    let again = common::temp_dir("learned-keep-full-length-again");
+    run(&cfg, &again, false, Some(best.step));
+    let kept = LearnedSimulator::load(&dir, &RunDir::new(&dir).best_weights(), &common::cpu())
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    assert!(
+        same_bits(&weights(&again, best.step), &parameter_values(&kept.model)),
+        "the best weights are not step {}'s",
+        best.step
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&again);
+}
+
+#[test]
 fn a_rollout_on_another_dataset_of_the_scene_runs_and_of_another_scene_is_an_error() {
     // (and the velocity filter: recorded in the report, refused out of range)
     let _serial = training_lock();

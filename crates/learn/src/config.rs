@@ -249,6 +249,29 @@ pub struct ScheduleConfig {
     /// does, read while training, on the validation split.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub validation_full_length: bool,
+    /// Which validation's weights `checkpoint/weights-best.bpk` keeps (default: `mse20`,
+    /// the lowest MSE20, as LagrangeBench keeps its best checkpoint): `full_length` keeps
+    /// the lowest mean `|E_end / E_true,end - 1|` of the full-length validation (needs
+    /// `validation_full_length: true`).
+    #[serde(skip_serializing_if = "KeepBest::is_mse20")]
+    pub keep_best: KeepBest,
+}
+
+/// The validation measure whose best weights a run keeps ([`ScheduleConfig::keep_best`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KeepBest {
+    /// The lowest position MSE over the validation windows' first 20 steps.
+    #[default]
+    Mse20,
+    /// The lowest kinetic-energy error at the end of the full-length validation rollouts.
+    FullLength,
+}
+
+impl KeepBest {
+    fn is_mse20(&self) -> bool {
+        *self == Self::Mse20
+    }
 }
 
 impl Default for ScheduleConfig {
@@ -261,6 +284,7 @@ impl Default for ScheduleConfig {
             validation_steps: 20,
             validation_windows: 4,
             validation_full_length: false,
+            keep_best: KeepBest::Mse20,
         }
     }
 }
@@ -428,6 +452,14 @@ impl Validate for RunConfig {
         ] {
             Invalid::check(v >= 1, key, v, "must be at least 1")?;
         }
+        Invalid::check(
+            s.keep_best != KeepBest::FullLength
+                || (s.validation_full_length && s.validate_every > 0),
+            "schedule.keep_best",
+            "full_length",
+            "needs the full-length validation: schedule.validation_full_length: true and \
+             schedule.validate_every above 0",
+        )?;
         self.model.validate().map_err(|e| match e {
             mrflow_layers::LayersError::Config { key, value, reason } => {
                 Invalid::new(key, value, reason).within("model")
@@ -547,6 +579,34 @@ mod tests {
                 "{bad}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn keeping_the_best_full_length_validation_needs_that_validation() {
+        let schedule = |extra: &str| {
+            let yaml = format!(
+                "data:\n  source: {{format: mrflow, path: d}}\nmodel: {{}}\n\
+                 schedule: {{steps: 100{extra}}}\n"
+            );
+            RunConfig::from_yaml(&yaml, Path::new("c.yaml"), &[])
+        };
+        assert_eq!(schedule("").unwrap().schedule.keep_best, KeepBest::Mse20);
+        let c = schedule(", keep_best: full_length, validation_full_length: true").unwrap();
+        assert_eq!(c.schedule.keep_best, KeepBest::FullLength);
+        for bad in [
+            ", keep_best: full_length",
+            ", keep_best: full_length, validation_full_length: true, validate_every: 0",
+        ] {
+            let e = schedule(bad).unwrap_err().to_string();
+            assert!(
+                e.contains("schedule.keep_best") && e.contains("validation_full_length"),
+                "{bad}: {e}"
+            );
+        }
+        let e = schedule(", keep_best: energy").unwrap_err().to_string();
+        assert!(e.contains("keep_best"), "{e}");
+        let written = serde_yaml_ng::to_string(&schedule("").unwrap().schedule).expect("yaml");
+        assert!(!written.contains("keep_best"), "{written}");
     }
 
     #[test]

@@ -36,7 +36,7 @@ pub mod spec;
 pub mod train;
 
 pub use config::{
-    DataConfig, DataSource, OptimizerConfig, RunConfig, ScheduleConfig, load_dataset,
+    DataConfig, DataSource, KeepBest, OptimizerConfig, RunConfig, ScheduleConfig, load_dataset,
 };
 pub use error::LearnError;
 pub use evaluate::{

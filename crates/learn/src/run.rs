@@ -6,8 +6,10 @@
 //!   `checkpoint/state.json` (written last, atomically: the commit point of a checkpoint;
 //!   only the newest checkpoint is kept);
 //! - `checkpoint/weights-best.bpk` and `checkpoint/best.json` (written last: its step and
-//!   validation MSE20): the weights of the validation with the lowest MSE20 so far, as
-//!   LagrangeBench keeps its `best` checkpoint (roll them out with `--weights`);
+//!   validation MSE20, and its full-length end-energy error when it had one): the weights
+//!   of the validation with the lowest MSE20 so far, as LagrangeBench keeps its `best`
+//!   checkpoint, or with `schedule.keep_best: full_length` the lowest end-energy error
+//!   (roll them out with `--weights`);
 //! - `metrics.jsonl`: one JSON object per logged step and per validation ([`MetricLine`]).
 
 use std::fs::OpenOptions;
@@ -38,13 +40,17 @@ pub struct State {
     pub wall_s: f64,
 }
 
-/// The validation with the lowest MSE20 so far (`checkpoint/best.json`).
+/// The best validation so far (`checkpoint/best.json`, `schedule.keep_best`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Best {
     /// Step of the validation.
     pub step: u64,
     /// Its position MSE over the first 20 steps (or all, when shorter).
     pub mse20: f64,
+    /// Its full-length validation's mean `|E_end / E_true,end - 1|`, when it had one
+    /// (what `schedule.keep_best: full_length` keeps the lowest of).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ekin_end_abs_error: Option<f64>,
 }
 
 /// The best validation's bookkeeping file.

@@ -18,7 +18,7 @@ use burn::prelude::*;
 use mrflow_data::loader::{BatchSource, Loader, TrainBatch, estimate_capacity};
 use mrflow_data::{LearnDataset, SplitName};
 
-use crate::config::{RunConfig, load_dataset};
+use crate::config::{KeepBest, RunConfig, load_dataset};
 use crate::error::LearnError;
 use crate::objective::{NextAcceleration, Objective};
 use crate::run::{Best, MetricLine, RunDir, State};
@@ -280,7 +280,7 @@ struct Books<'a, O> {
     device: &'a Device,
     /// Wall time of earlier invocations, and the start of this one.
     wall: (f64, Instant),
-    /// The lowest validation MSE20 so far, whose weights are kept.
+    /// The best validation so far (`schedule.keep_best`), whose weights are kept.
     best: std::cell::Cell<Option<Best>>,
 }
 
@@ -306,13 +306,28 @@ impl<O: Objective> Books<'_, O> {
         {
             self.run.append_metric(&line)?;
             monitor.logged(&line);
-            if let MetricLine::Valid { mse20, .. } = line
-                && mse20.is_finite()
-                && self.best.get().is_none_or(|b| mse20 < b.mse20)
+            if let MetricLine::Valid {
+                mse20, full_length, ..
+            } = line
             {
-                let best = Best { step, mse20 };
-                self.run.save_best(model, &best)?;
-                self.best.set(Some(best));
+                let best = Best {
+                    step,
+                    mse20,
+                    ekin_end_abs_error: full_length.map(|f| f.ekin_end_abs_error),
+                };
+                let score = |b: &Best| match s.keep_best {
+                    KeepBest::Mse20 => b.mse20,
+                    KeepBest::FullLength => b.ekin_end_abs_error.unwrap_or(f64::NAN),
+                };
+                if score(&best).is_finite()
+                    && self.best.get().is_none_or(|b| {
+                        let kept = score(&b);
+                        kept.is_nan() || score(&best) < kept
+                    })
+                {
+                    self.run.save_best(model, &best)?;
+                    self.best.set(Some(best));
+                }
             }
         }
         Ok(())
