@@ -504,6 +504,20 @@ fn pushforward_trains_on_the_models_own_prediction_against_the_true_frame() {
     assert!(w[..n].iter().all(|&x| x == 2.5) && w[n..].iter().all(|&x| x == 0.0));
 }
 
+/// The best weights the run in `dir` kept are bitwise those of a run of `cfg` stopped at
+/// `step` (training is deterministic).
+fn assert_best_weights_are_those_of(cfg: &RunConfig, dir: &Path, step: u64) {
+    let again = common::temp_dir("learned-best-again");
+    run(cfg, &again, false, Some(step));
+    let kept = LearnedSimulator::load(dir, &RunDir::new(dir).best_weights(), &common::cpu())
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    assert!(
+        same_bits(&weights(&again, step), &parameter_values(&kept.model)),
+        "the best weights are not step {step}'s"
+    );
+    let _ = std::fs::remove_dir_all(&again);
+}
+
 #[test]
 fn the_best_validation_weights_are_kept_with_their_step() {
     // validations every 10 steps of the first 40 of 60 (4-step windows fit the valid
@@ -537,17 +551,8 @@ fn the_best_validation_weights_are_kept_with_their_step() {
         .expect("a best");
     println!("validation MSE20 by step {valid:?}, best {best:?}");
     assert_eq!((best.step, best.mse20), lowest, "{valid:?}");
-    let again = common::temp_dir("learned-best-again");
-    run(&cfg, &again, false, Some(best.step));
-    let kept = LearnedSimulator::load(&dir, &RunDir::new(&dir).best_weights(), &common::cpu())
-        .unwrap_or_else(|e| panic!("{e:#}"));
-    assert!(
-        same_bits(&weights(&again, best.step), &parameter_values(&kept.model)),
-        "the best weights are not step {}'s",
-        best.step
-    );
+    assert_best_weights_are_those_of(&cfg, &dir, best.step);
     let _ = std::fs::remove_dir_all(&dir);
-    let _ = std::fs::remove_dir_all(&again);
 }
 
 #[test]
@@ -661,17 +666,8 @@ fn keeping_the_best_full_length_validation_keeps_the_lowest_end_energy_error() {
         (lowest.0, lowest.1, Some(lowest.2)),
         "{valid:?}"
     );
-    let again = common::temp_dir("learned-keep-full-length-again");
-    run(&cfg, &again, false, Some(best.step));
-    let kept = LearnedSimulator::load(&dir, &RunDir::new(&dir).best_weights(), &common::cpu())
-        .unwrap_or_else(|e| panic!("{e:#}"));
-    assert!(
-        same_bits(&weights(&again, best.step), &parameter_values(&kept.model)),
-        "the best weights are not step {}'s",
-        best.step
-    );
+    assert_best_weights_are_those_of(&cfg, &dir, best.step);
     let _ = std::fs::remove_dir_all(&dir);
-    let _ = std::fs::remove_dir_all(&again);
 }
 
 #[test]

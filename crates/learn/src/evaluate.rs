@@ -310,6 +310,22 @@ pub fn measure(
     )?)
 }
 
+/// [`kinetic_energy_end_error`] of a rollout of `n` particles of `ds`, with its box, frame
+/// interval and LagrangeBench's particle mass.
+///
+/// # Errors
+/// As [`kinetic_energy_end_error`], and when the dataset's box is invalid.
+pub(crate) fn dataset_ekin_end_error(
+    ds: &LearnDataset,
+    pred: &[f32],
+    truth: &[f32],
+    n: usize,
+) -> Result<f64, LearnError> {
+    let meta = &ds.meta;
+    let mass = lagrangebench_ekin_mass(meta.dx, meta.dim);
+    kinetic_energy_end_error(pred, truth, n, &meta.periodic_box()?, mass, meta.dt)
+}
+
 /// Predicted over true kinetic energy at the last step of a rollout (the velocity between
 /// its last two frames), minus one; NaN when the truth has no energy. `m` of [`measure`]
 /// samples the energy every `metrics_stride` steps only, so a full-length rollout's last
@@ -578,11 +594,7 @@ fn roll_one(
     let m = measure(ds, &pred, truth, n, Some(opts.metrics_stride))?;
     let base = constant_velocity(history, n, dim, steps, sim.periodic_box());
     let b = measure(ds, &base, truth, n, None)?;
-    let ekin_end_error = {
-        let meta = &ds.meta;
-        let mass = lagrangebench_ekin_mass(meta.dx, meta.dim);
-        kinetic_energy_end_error(&pred, truth, n, &meta.periodic_box()?, mass, meta.dt)?
-    };
+    let ekin_end_error = dataset_ekin_end_error(ds, &pred, truth, n)?;
     let report = WindowReport {
         trajectory: w.trajectory,
         start: w.start,

@@ -19,7 +19,7 @@ use mrflow_layers::{
 use mrflow_metrics::horizon;
 
 use crate::error::LearnError;
-use crate::evaluate::{Window, kinetic_energy_end_error, measure};
+use crate::evaluate::{Window, dataset_ekin_end_error, measure};
 use crate::run::{FullLength, MetricLine};
 use crate::simulator::{LearnedSimulator, forward};
 use crate::spec::ModelSpec;
@@ -365,20 +365,20 @@ fn full_length_validation(
     t: usize,
     device: &Device,
 ) -> Result<Option<FullLength>, LearnError> {
-    let meta = &ds.meta;
-    let (bx, dim) = (meta.periodic_box()?, meta.dim);
-    let mass = mrflow_metrics::lagrangebench_ekin_mass(meta.dx, dim);
     let (mut signed, mut abs, mut mse_all, mut count, mut longest) = (0.0, 0.0, 0.0, 0, 0);
-    for seq in &ds.split(SplitName::Valid).sequences {
+    for (trajectory, seq) in ds.split(SplitName::Valid).sequences.iter().enumerate() {
         let Some(steps) = seq.n_frames.checked_sub(t).filter(|&s| s > 0) else {
             continue;
         };
-        let len = seq.n_particles * dim;
-        let history = &seq.positions[..t * len];
-        let truth = &seq.positions[t * len..];
-        let force = seq.force(meta);
+        let whole = Window {
+            trajectory,
+            start: 0,
+            steps,
+        };
+        let (history, truth) = whole.frames(seq, t, ds.meta.dim);
+        let force = seq.force(&ds.meta);
         let pred = sim.rollout_forced(history, &seq.particle_type, force, steps, device, |_| ())?;
-        let end = kinetic_energy_end_error(&pred, truth, seq.n_particles, &bx, mass, meta.dt)?;
+        let end = dataset_ekin_end_error(ds, &pred, truth, seq.n_particles)?;
         signed += end;
         abs += end.abs();
         mse_all += measure(ds, &pred, truth, seq.n_particles, None)?.mse_all;
